@@ -1,0 +1,109 @@
+cmake_minimum_required(VERSION 3.18)
+project(ddpg VERSION 0.1.0 LANGUAGES CXX)
+
+# C++17, one namespace `ddpg`. Works against Debian's libtorch-dev 1.13 and the
+# LibTorch inside a PyTorch 2.x wheel (CUDA builds on the GPU machine).
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(DDPG_BUILD_TESTS "Build the googletest suite" ON)
+option(DDPG_USE_PCH "Precompile the LibTorch headers (much faster rebuilds)" ON)
+set(DDPG_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
+set(DDPG_DEPS_DIR "${PROJECT_SOURCE_DIR}/.deps" CACHE PATH
+    "Plain include directory searched for header-only dependencies (machines without packages)")
+
+list(APPEND CMAKE_MODULE_PATH "${PROJECT_SOURCE_DIR}/cmake")
+include(Dependencies)
+include(GNUInstallDirs)
+# Installed programs find the installed libraries next door.
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+
+if(DDPG_SANITIZE)
+  add_compile_options(-fsanitize=${DDPG_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${DDPG_SANITIZE})
+endif()
+
+# ---- the environment library: Gymnasium-exact ports, no LibTorch -------------
+add_library(ddpg_envs SHARED
+  envs/src/env.cpp
+  envs/src/pendulum.cpp
+  envs/src/mountain_car_continuous.cpp
+  envs/src/registry.cpp)
+add_library(ddpg::envs ALIAS ddpg_envs)
+target_include_directories(ddpg_envs PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/envs/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(ddpg_envs PUBLIC cxx_std_17)
+# No -ffast-math: the ports must match numpy bit for bit.
+target_compile_options(ddpg_envs PRIVATE -Wall -Wextra)
+set_target_properties(ddpg_envs PROPERTIES EXPORT_NAME envs POSITION_INDEPENDENT_CODE ON)
+
+# ---- the DDPG library --------------------------------------------------------
+add_library(ddpg_core SHARED
+  src/build_info.cpp
+  src/config.cpp
+  src/networks.cpp
+  src/replay_buffer.cpp
+  src/exploration.cpp
+  src/action_map.cpp
+  src/ddpg.cpp
+  src/trainer.cpp
+  src/policy.cpp
+  src/run_files.cpp
+  src/bench.cpp)
+add_library(ddpg::ddpg ALIAS ddpg_core)
+target_include_directories(ddpg_core PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ddpg_core
+  PUBLIC ddpg_envs ${TORCH_LIBRARIES}
+  PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json ${CMAKE_DL_LIBS})
+target_compile_options(ddpg_core PRIVATE -Wall -Wextra)
+target_compile_definitions(ddpg_core PRIVATE
+  DDPG_VERSION="${PROJECT_VERSION}"
+  DDPG_BLAS_AT_CONFIGURE="${DDPG_BLAS_DESCRIPTION}")
+set_target_properties(ddpg_core PROPERTIES OUTPUT_NAME ddpg EXPORT_NAME ddpg
+  POSITION_INDEPENDENT_CODE ON)
+if(DDPG_USE_PCH)
+  target_precompile_headers(ddpg_core PRIVATE <torch/torch.h>)
+endif()
+
+# ---- the one command-line program --------------------------------------------
+add_executable(ddpg_cli
+  src/cli/main.cpp
+  src/cli/env_commands.cpp
+  src/cli/train_commands.cpp
+  src/cli/policy_commands.cpp)
+target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml)
+target_compile_options(ddpg_cli PRIVATE -Wall -Wextra)
+set_target_properties(ddpg_cli PROPERTIES OUTPUT_NAME ddpg)
+if(DDPG_USE_PCH)
+  target_precompile_headers(ddpg_cli REUSE_FROM ddpg_core)
+endif()
+
+# ---- install + package config: find_package(ddpg) then ddpg::ddpg ------------
+install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS ddpg_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/ddpg envs/include/ddpg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY configs DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
+install(EXPORT ddpgTargets NAMESPACE ddpg:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ddpg)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/ddpgConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/ddpgConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ddpg)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ddpgConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ddpgConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/ddpgConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ddpg)
+
+if(DDPG_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

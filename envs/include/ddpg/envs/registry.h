@@ -1,0 +1,16 @@
+#pragma once
+// make("Pendulum-v1") and friends, like gymnasium.make.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ddpg/envs/env.h"
+
+namespace ddpg {
+
+// Throws std::invalid_argument listing the known ids when `id` is unknown.
+std::unique_ptr<Env> make_env(const std::string& id);
+std::vector<std::string> registered_env_ids();
+bool is_registered_env(const std::string& id);
+
+}  // namespace ddpg
