@@ -1,0 +1,24 @@
+#pragma once
+// `ddpg bench`: the speed figures of BENCHMARKS.md, measured in-process.
+#include <string>
+#include <vector>
+
+namespace ddpg {
+
+struct BenchRow {
+  std::string name;
+  double value;
+  std::string unit;
+  std::string note;
+};
+
+struct BenchOptions {
+  int threads = 1;
+  double seconds = 2.0;  // target time per measurement
+  bool end_to_end = true;
+  int end_to_end_episodes = 10;
+};
+
+std::vector<BenchRow> run_benchmarks(const BenchOptions& options);
+
+}  // namespace ddpg

@@ -1,0 +1,86 @@
+#pragma once
+// Every hyperparameter of a training run, with its default and its source.
+//
+// The defaults are the "report" preset: exactly what the report's PyTorch
+// code (main.py / model.py of DDPG-RL-final) does. paper_preset() gives the
+// setup of Lillicrap et al. 2015. Every key is documented in config.cpp's
+// field table (shown by `ddpg train --help-config`); config files are flat
+// TOML with those keys; `--set key=value` overrides on the command line.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ddpg {
+
+struct Config {
+  std::string preset = "report";
+  std::string env = "Pendulum-v1";
+  std::uint64_t seed = 1024;
+  std::string device = "cpu";
+  int threads = 1;
+
+  // Budget
+  int episodes = 100;
+  int warmup_episodes = 2;
+  int test_episodes = 10;
+  int test_every = 10;
+
+  // Networks
+  std::vector<std::int64_t> actor_hidden = {256, 64};
+  std::vector<std::int64_t> critic_hidden = {256, 64};
+  int critic_action_layer = 1;
+  double final_layer_init = 0.0;
+
+  // DDPG update
+  double gamma = 0.95;
+  double tau = 0.01;
+  int batch_size = 256;
+  int buffer_size = 10000;
+  double actor_lr = 1e-3;
+  double critic_lr = 1e-3;
+  double critic_weight_decay = 0.0;
+  bool mask_terminals = false;
+
+  // Exploration
+  std::string noise = "ou";
+  double ou_theta = 0.15;
+  double ou_sigma = 0.2;
+  double ou_mu = 0.0;
+  double ou_dt = 1.0;
+  std::string ou_reset = "never";
+  double gauss_sigma = 0.2;
+  double eps_start = 0.9;
+  double eps_decay = 0.95;
+  double eps_min = 0.05;
+
+  // Action handling
+  bool scale_actions = false;
+  bool clip_actions = false;
+
+  bool operator==(const Config& other) const;
+  bool operator!=(const Config& other) const { return !(*this == other); }
+};
+
+Config report_preset();
+Config paper_preset();
+// Throws UsageError for an unknown name.
+Config preset(const std::string& name);
+
+// Applies the keys of a flat TOML table. `source` names the file in errors.
+// A `preset` key, if present, is applied first and resets every other key to
+// that preset's value. Unknown keys and wrong types are UsageErrors naming
+// the key and the source.
+void apply_toml(Config& config, const std::string& toml_text, const std::string& source);
+Config load_config_file(const std::string& path);
+// One `key=value` override (value in TOML syntax or bare: 0.99, true, ou, 256,64).
+void apply_override(Config& config, const std::string& assignment);
+
+// Checks ranges and names; throws UsageError naming the key and `source`.
+void validate(const Config& config, const std::string& source);
+
+// The whole config as TOML, every key, loadable by apply_toml.
+std::string to_toml(const Config& config);
+// A table of every key: name, default (report / paper), meaning, source.
+std::string config_reference();
+
+}  // namespace ddpg

@@ -1,0 +1,63 @@
+#pragma once
+// The DDPG agent (Lillicrap et al. 2015, "Continuous control with deep
+// reinforcement learning", Algorithm 1): actor, critic, their target copies,
+// Adam for each, and the update.
+#include <cstdint>
+#include <string>
+
+#include <torch/optim/adam.h>
+
+#include "ddpg/config.h"
+#include "ddpg/networks.h"
+#include "ddpg/replay_buffer.h"
+
+namespace ddpg {
+
+// The critic's regression target: y = r + gamma * Q'(s', mu'(s')), times (1 - terminated) when masking true
+// terminals. The report's code never masks (mask_terminals = false).
+torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
+                            const torch::Tensor& next_q, double gamma, bool mask_terminals);
+
+// Means over the updates since the last take_update_stats().
+struct UpdateStats {
+  std::int64_t updates = 0;
+  double critic_loss = 0.0;  // MSE(Q(s,a), y)
+  double actor_loss = 0.0;   // -mean Q(s, mu(s))
+  double mean_q = 0.0;       // mean Q(s, a) of the sampled batches
+};
+
+class DDPG {
+ public:
+  DDPG(const Config& config, std::int64_t observation_size, std::int64_t action_size,
+       torch::Device device);
+
+  // mu(s) for one observation, noise-free, in the actor's output units.
+  void act(const float* observation, float* action);
+
+  // One update on a minibatch, in the reference's order: critic step, actor
+  // step against the just-updated critic, soft update of both targets.
+  void update(const Batch& batch);
+  UpdateStats take_update_stats();
+
+  // All four networks in one file; load() restores them into this agent.
+  void save(const std::string& path) const;
+  void load(const std::string& path);
+
+  const Config& config() const { return config_; }
+  torch::Device device() const { return device_; }
+
+  Actor actor{nullptr}, actor_target{nullptr};
+  Critic critic{nullptr}, critic_target{nullptr};
+  std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
+
+ private:
+  Config config_;
+  std::int64_t observation_size_, action_size_;
+  torch::Device device_;
+  // Running sums kept on the device: no host sync inside update().
+  torch::Tensor critic_loss_sum_, actor_loss_sum_, q_sum_;
+  std::int64_t updates_since_stats_ = 0;
+  torch::Tensor act_input_;
+};
+
+}  // namespace ddpg

@@ -1,0 +1,68 @@
+#pragma once
+// A trained actor outside the training program: a TorchScript file that
+// torch.jit.load (Python) and torch::jit::load (C++) both read.
+//
+// forward(obs) takes float32 [batch, obs] or [obs] and returns the
+// deterministic action in the environment's units, exactly as the trained
+// agent sends it (scaling and clipping as the run's config does them).
+// Children linear1..3 hold weight and bias, so state_dict() loads straight
+// into the report's Python Actor class. metadata.json travels inside.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <torch/script.h>
+
+#include "ddpg/action_map.h"
+#include "ddpg/networks.h"
+
+namespace ddpg {
+
+struct PolicyMetadata {
+  static constexpr int kFormatVersion = 1;
+  int format_version = kFormatVersion;
+  std::string env_id;
+  std::int64_t observation_size = 0;
+  std::int64_t action_size = 0;
+  std::vector<double> action_low, action_high;
+  bool scale_actions = false;
+  bool clip_actions = false;
+  std::string preset;
+  std::string config_toml;  // the run's full effective config
+  std::uint64_t seed = 0;
+  std::int64_t training_steps = 0;
+  int training_episodes = 0;
+  double final_test_return = 0;
+  std::string torch_version;  // of the exporting build
+
+  std::string to_json() const;
+  static PolicyMetadata from_json(const std::string& text, const std::string& source);
+};
+
+// Writes the actor as TorchScript, with metadata.json as an extra file.
+void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata,
+                  const std::string& path);
+
+class Policy {
+ public:
+  // Throws ddpg::Error naming the problem: missing file, not a TorchScript
+  // archive, truncated or corrupt, no metadata.
+  static Policy load(const std::string& path, torch::Device device = torch::kCPU);
+
+  // The action for one observation, in env units. Throws ddpg::Error on a
+  // wrong size or a non-finite value.
+  std::vector<double> act(const std::vector<float>& observation);
+  // Batched: [batch, obs] or [obs] float32.
+  torch::Tensor forward(const torch::Tensor& observations);
+
+  const PolicyMetadata& metadata() const { return metadata_; }
+  torch::jit::Module& module() { return module_; }
+
+ private:
+  Policy(torch::jit::Module module, PolicyMetadata metadata, torch::Device device);
+  torch::jit::Module module_;
+  PolicyMetadata metadata_;
+  torch::Device device_;
+};
+
+}  // namespace ddpg

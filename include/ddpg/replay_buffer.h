@@ -1,0 +1,55 @@
+#pragma once
+// The replay memory R of Algorithm 1: a fixed-capacity ring of preallocated
+// tensors on the training device, holding (s, a, r, s', terminated).
+#include <cstdint>
+#include <vector>
+
+#include <torch/types.h>
+
+#include "ddpg/envs/random.h"
+
+namespace ddpg {
+
+// A minibatch: views of preallocated tensors, overwritten by the next sample().
+struct Batch {
+  torch::Tensor states;       // [N, obs]
+  torch::Tensor actions;      // [N, act]
+  torch::Tensor rewards;      // [N, 1]
+  torch::Tensor next_states;  // [N, obs]
+  torch::Tensor terminals;    // [N, 1], 1.0 where s' is a true terminal state
+};
+
+class ReplayBuffer {
+ public:
+  ReplayBuffer(std::int64_t capacity, std::int64_t observation_size, std::int64_t action_size,
+               torch::Device device = torch::kCPU);
+
+  // Overwrites the oldest transition once full.
+  void add(const float* state, const float* action, double reward, const float* next_state,
+           bool terminated);
+
+  // N distinct transitions drawn uniformly (without replacement within the
+  // batch, like the reference's random.sample). Requires size() >= N.
+  const Batch& sample(std::int64_t batch_size, Rng& rng);
+  // The indices the last sample() drew.
+  const std::vector<std::int64_t>& last_indices() const { return indices_; }
+
+  std::int64_t size() const { return size_; }
+  std::int64_t capacity() const { return capacity_; }
+  std::int64_t position() const { return position_; }  // next slot to write
+
+  // Storage, [capacity, dim] each; rows [0, size()) are valid.
+  torch::Tensor states, actions, rewards, next_states, terminals;
+
+ private:
+  std::int64_t capacity_, observation_size_, action_size_;
+  std::int64_t size_ = 0, position_ = 0;
+  torch::Device device_;
+  Batch batch_;
+  torch::Tensor index_cpu_, index_device_;
+  std::vector<std::int64_t> indices_;
+  std::vector<std::uint32_t> taken_;  // generation stamps: no allocation per sample
+  std::uint32_t generation_ = 0;
+};
+
+}  // namespace ddpg

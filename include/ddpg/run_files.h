@@ -1,0 +1,39 @@
+#pragma once
+// The files of a run directory: CSV metrics and small text files.
+#include <cstdio>
+#include <string>
+#include <vector>
+
+namespace ddpg {
+
+// A CSV file written row by row and flushed after each row, so that a run
+// stopped at any moment leaves complete rows.
+class CsvWriter {
+ public:
+  CsvWriter() = default;
+  CsvWriter(const std::string& path, const std::vector<std::string>& header);
+  ~CsvWriter();
+  CsvWriter(const CsvWriter&) = delete;
+  CsvWriter& operator=(const CsvWriter&) = delete;
+  CsvWriter(CsvWriter&& other) noexcept;
+  CsvWriter& operator=(CsvWriter&& other) noexcept;
+
+  void row(const std::vector<std::string>& cells);
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::FILE* file_ = nullptr;
+};
+
+// Numbers as written to every output file: shortest text that reads back to
+// the same double (17 significant digits at most).
+std::string format_number(double value);
+
+void write_text_file(const std::string& path, const std::string& text);
+std::string read_text_file(const std::string& path);
+// Creates the directory (and parents). Throws Error if it exists and is not
+// empty, or cannot be created.
+void create_run_directory(const std::string& path);
+
+}  // namespace ddpg

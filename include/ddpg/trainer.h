@@ -1,0 +1,54 @@
+#pragma once
+// `ddpg train`: Algorithm 1's outer loop, with the report's warm-up phase and
+// decaying noise weight, writing a run directory:
+//   config.toml   the effective config
+//   episodes.csv  one row per training episode
+//   eval.csv      noise-free test episodes on a separate env instance
+//   agent.pt      all four networks
+//   actor.pt      the TorchScript policy (see policy.h)
+//   summary.json  final test statistics, steps, wall time
+#include <functional>
+#include <string>
+
+#include "ddpg/config.h"
+
+namespace ddpg {
+
+class DDPG;
+class Env;
+class ActionMap;
+
+struct TrainResult {
+  std::string run_dir;
+  long long total_steps = 0;   // env steps, warm-up included
+  int episodes = 0;            // training episodes completed
+  double final_test_mean = 0;  // mean return of the final test episodes
+  double final_test_std = 0;
+  double wall_seconds = 0;
+  double steps_per_second = 0;  // training phase only
+};
+
+struct TrainOptions {
+  // Live progress: "\r" line on a terminal, else a plain line every
+  // `log_every` episodes (0 silences it).
+  bool interactive = false;
+  int log_every = 10;
+};
+
+TrainResult train(const Config& config, const std::string& run_dir, const TrainOptions& options);
+
+struct EpisodeResult {
+  double total_reward = 0;
+  int length = 0;
+  bool reached_terminal = false;
+};
+
+// One noise-free episode of the agent's policy from env.reset(seed).
+EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env,
+                               std::uint64_t seed);
+
+// The seed of noise-free test episode i of a run with this seed. Every
+// evaluation point uses the same starts, so the test curve compares like with like.
+std::uint64_t test_episode_seed(std::uint64_t run_seed, int i);
+
+}  // namespace ddpg

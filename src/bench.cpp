@@ -1,0 +1,101 @@
+#include "ddpg/bench.h"
+
+#include <chrono>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include "ddpg/build_info.h"
+#include "ddpg/ddpg.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/trainer.h"
+
+namespace ddpg {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Runs fn in rounds until `seconds` have passed; returns seconds per call.
+template <typename Fn>
+double time_per_call(double seconds, Fn&& fn) {
+  for (int i = 0; i < 20; ++i) fn();  // warm up
+  long long calls = 0;
+  const auto t0 = Clock::now();
+  double elapsed = 0;
+  long long round = 10;
+  while (elapsed < seconds) {
+    for (long long i = 0; i < round; ++i) fn();
+    calls += round;
+    round *= 2;
+    elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  return elapsed / static_cast<double>(calls);
+}
+
+}  // namespace
+
+std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
+  configure_runtime(o.threads);
+  std::vector<BenchRow> rows;
+
+  for (const auto& id : registered_env_ids()) {
+    auto env = make_env(id);
+    std::vector<float> obs(env->observation_size());
+    std::vector<double> a(env->action_size(), 0.3);
+    env->reset(std::uint64_t{0}, obs.data());
+    volatile double sink = 0;
+    const double t = time_per_call(o.seconds / 4, [&] {
+      for (int i = 0; i < 1000; ++i) {
+        const StepResult r = env->step(a.data(), obs.data());
+        sink = sink + r.reward;
+        if (r.terminated || r.truncated) env->reset(std::nullopt, obs.data());
+      }
+    });
+    rows.push_back({"env steps/s " + id, 1000.0 / t, "steps/s", "random-free fixed action, resets included"});
+  }
+
+  Config c = report_preset();
+  torch::manual_seed(0);
+  for (int batch : {64, 256}) {
+    c.batch_size = batch;
+    DDPG agent(c, 3, 1, torch::kCPU);
+    ReplayBuffer replay(c.buffer_size, 3, 1);
+    Rng rng(1);
+    std::vector<float> s(3), a(1);
+    for (int i = 0; i < c.buffer_size; ++i) {
+      for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
+      a[0] = static_cast<float>(rng.uniform(-1, 1));
+      replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
+    }
+    // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
+    for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
+    const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); });
+    rows.push_back({fmt::format("update, batch {}", batch), t * 1e3, "ms", "sample + critic + actor + soft updates"});
+    if (batch == 256) {
+      const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); });
+      rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + index_select"});
+      std::vector<float> mu(1);
+      const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); });
+      rows.push_back({"actor forward, 1 observation", ta * 1e6, "us", "DDPG::act (LibTorch eager)"});
+    }
+  }
+
+  if (o.end_to_end) {
+    Config e = report_preset();
+    e.episodes = o.end_to_end_episodes;
+    e.test_episodes = 0;
+    e.threads = o.threads;
+    const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
+    std::filesystem::remove_all(dir);
+    TrainOptions quiet;
+    quiet.log_every = 0;
+    const TrainResult r = train(e, dir.string(), quiet);
+    std::filesystem::remove_all(dir);
+    rows.push_back({"train Pendulum-v1, report preset", r.steps_per_second, "steps/s",
+                    fmt::format("{} episodes after warm-up, 1 update per step", e.episodes)});
+  }
+  return rows;
+}
+
+}  // namespace ddpg

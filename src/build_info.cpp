@@ -1,0 +1,129 @@
+#include "ddpg/build_info.h"
+
+#include <dlfcn.h>
+#include <link.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include <ATen/Context.h>
+#include <ATen/Parallel.h>
+#include <torch/cuda.h>
+#include <torch/version.h>
+
+#ifndef DDPG_VERSION
+#define DDPG_VERSION "unknown"
+#endif
+#ifndef DDPG_BLAS_AT_CONFIGURE
+#define DDPG_BLAS_AT_CONFIGURE "unknown"
+#endif
+
+namespace ddpg {
+namespace {
+
+// OpenBLAS's own entry points, looked up at run time: LibTorch may be linked
+// against another BLAS (or none we can see), and we must not require it.
+using GetConfigFn = char* (*)();
+using GetThreadsFn = int (*)();
+using SetThreadsFn = void (*)(int);
+
+template <typename Fn>
+Fn openblas_symbol(const char* name) {
+  return reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, name));
+}
+
+// The path of the first loaded shared object whose name contains "blas".
+std::string loaded_blas_library() {
+  std::string found;
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, size_t, void* data) {
+        auto* out = static_cast<std::string*>(data);
+        if (out->empty() && info->dlpi_name && std::strstr(info->dlpi_name, "blas"))
+          *out = info->dlpi_name;
+        return 0;
+      },
+      &found);
+  return found;
+}
+
+}  // namespace
+
+BuildInfo build_info() {
+  BuildInfo info;
+  info.ddpg_version = DDPG_VERSION;
+  info.torch_version = std::to_string(TORCH_VERSION_MAJOR) + "." +
+                       std::to_string(TORCH_VERSION_MINOR) + "." +
+                       std::to_string(TORCH_VERSION_PATCH);
+  info.torch_has_cuda = at::hasCUDA() || torch::cuda::is_available();
+  info.cuda_device_count = static_cast<int>(torch::cuda::device_count());
+  info.blas_at_configure = DDPG_BLAS_AT_CONFIGURE;
+  if (auto get_config = openblas_symbol<GetConfigFn>("openblas_get_config")) {
+    info.blas_at_runtime = std::string("OpenBLAS ") + get_config();
+  } else {
+    const std::string lib = loaded_blas_library();
+    info.blas_at_runtime = lib.empty() ? "no separate BLAS library loaded (built into LibTorch)"
+                                       : "non-OpenBLAS library " + lib;
+  }
+  if (auto get_threads = openblas_symbol<GetThreadsFn>("openblas_get_num_threads"))
+    info.blas_threads = get_threads();
+  else
+    info.blas_threads = -1;
+  info.torch_threads = at::get_num_threads();
+  return info;
+}
+
+std::string describe_build() {
+  const BuildInfo b = build_info();
+  std::string s;
+  s += "ddpg " + b.ddpg_version + "\n";
+  s += "LibTorch " + b.torch_version + ", CUDA " +
+       (b.torch_has_cuda ? "yes (" + std::to_string(b.cuda_device_count) + " device(s) visible)"
+                         : std::string("no")) + "\n";
+  s += "BLAS (configure): " + b.blas_at_configure + "\n";
+  s += "BLAS (loaded): " + b.blas_at_runtime + "\n";
+  s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
+       (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
+  return s;
+}
+
+void configure_runtime(int threads) {
+  if (threads < 1) throw std::invalid_argument("threads must be >= 1");
+  at::set_num_threads(threads);
+  // One pool does the work: OpenBLAS threads on top of LibTorch's oversubscribe
+  // small machines (2 + 2 threads on 2 cores ran ~10x slower than 1 thread).
+  if (auto set_threads = openblas_symbol<SetThreadsFn>("openblas_set_num_threads")) set_threads(1);
+  at::globalContext().setFlushDenormal(true);
+#ifdef __GLIBC__
+  // LibTorch's CPU allocator is malloc. glibc serves blocks over 128 KiB (a
+  // 256 x 256 float activation) with mmap and returns them with munmap, so
+  // every update page-faults its activations in afresh: measured 3.5 -> 1.7
+  // ms per batch-256 update when such blocks stay in the heap instead.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 128 << 20);
+#endif
+}
+
+torch::Device resolve_device(const std::string& name) {
+  if (name == "auto") return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::kCPU;
+  if (name == "cpu") return torch::kCPU;
+  if (name == "cuda" || name.rfind("cuda:", 0) == 0) {
+    if (!torch::cuda::is_available()) {
+      throw std::invalid_argument(
+          "device '" + name + "' requested but " +
+          (at::hasCUDA() ? std::string("no CUDA device is visible")
+                         : "this LibTorch " + build_info().torch_version + " was built without CUDA"));
+    }
+    torch::Device device(name);
+    if (device.has_index() && device.index() >= static_cast<int>(torch::cuda::device_count()))
+      throw std::invalid_argument("device '" + name + "': only " +
+                                  std::to_string(torch::cuda::device_count()) + " CUDA device(s)");
+    return device;
+  }
+  throw std::invalid_argument("unknown device '" + name + "' (use cpu, cuda, cuda:N or auto)");
+}
+
+}  // namespace ddpg

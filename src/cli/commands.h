@@ -1,0 +1,27 @@
+#pragma once
+// The `ddpg` program's subcommands. Each add_* registers its options on the
+// app and returns what to run when it was chosen.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+namespace ddpg::cli {
+
+using Run = std::function<int()>;
+struct Command {
+  CLI::App* app;
+  Run run;
+};
+
+std::vector<Command> add_env_commands(CLI::App& app);
+std::vector<Command> add_train_commands(CLI::App& app);
+std::vector<Command> add_policy_commands(CLI::App& app);
+
+// Strict number parsing for user input: the whole text, finite.
+double parse_finite(const std::string& text, const std::string& what);
+// "1.5,-2" -> {1.5, -2}
+std::vector<double> parse_finite_list(const std::string& text, const std::string& what);
+
+}  // namespace ddpg::cli

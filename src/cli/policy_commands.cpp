@@ -1,0 +1,140 @@
+// ddpg eval | ddpg export: run and make TorchScript policies.
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "commands.h"
+#include "ddpg/action_map.h"
+#include "ddpg/build_info.h"
+#include "ddpg/config.h"
+#include "ddpg/ddpg.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/errors.h"
+#include "ddpg/policy.h"
+#include "ddpg/run_files.h"
+#include "ddpg/trainer.h"
+
+namespace ddpg::cli {
+namespace {
+
+struct EvalArgs {
+  std::string policy, env, csv, device = "cpu";
+  int episodes = 10;
+  long long seed = -1;
+};
+
+int run_eval(const EvalArgs& args) {
+  const torch::Device device = resolve_device(args.device);
+  configure_runtime(1);
+  Policy policy = Policy::load(args.policy, device);
+  const PolicyMetadata& meta = policy.metadata();
+  const std::string id = args.env.empty() ? meta.env_id : args.env;
+  auto env = make_env(id);
+  if (static_cast<std::int64_t>(env->observation_size()) != meta.observation_size)
+    throw Error(fmt::format("policy '{}' takes {} observation values but {} gives {}", args.policy,
+                            meta.observation_size, id, env->observation_size()));
+  if (static_cast<std::int64_t>(env->action_size()) != meta.action_size)
+    throw Error(fmt::format("policy '{}' outputs {} action values but {} takes {}", args.policy, meta.action_size,
+                            id, env->action_size()));
+  // Default: the run's own seed, so the first episodes repeat its final test.
+  const std::uint64_t seed = args.seed >= 0 ? static_cast<std::uint64_t>(args.seed) : meta.seed;
+
+  std::unique_ptr<CsvWriter> csv;
+  if (!args.csv.empty()) csv = std::make_unique<CsvWriter>(args.csv, std::vector<std::string>{"episode", "return", "length", "terminated"});
+  std::cout << fmt::format("policy {} ({} preset, trained {} episodes / {} steps, seed {})\nenv {}, {} noise-free episodes, seed {}\n",
+                           args.policy, meta.preset, meta.training_episodes, meta.training_steps, meta.seed, id,
+                           args.episodes, seed);
+  std::vector<double> returns;
+  for (int i = 0; i < args.episodes; ++i) {
+    std::vector<float> obs = env->reset(test_episode_seed(seed, i));
+    double total = 0;
+    int length = 0;
+    bool terminated = false;
+    for (;;) {
+      const auto t = env->step(policy.act(obs));
+      total += t.reward;
+      ++length;
+      obs = t.observation;
+      terminated = terminated || t.terminated;
+      if (t.terminated || t.truncated) break;
+    }
+    returns.push_back(total);
+    std::cout << fmt::format("episode {:3d}  return {:10.4f}  length {}\n", i, total, length);
+    if (csv) csv->row({std::to_string(i), format_number(total), std::to_string(length), terminated ? "1" : "0"});
+  }
+  if (!returns.empty()) {
+    double mean = 0, sq = 0;
+    for (double r : returns) mean += r;
+    mean /= returns.size();
+    for (double r : returns) sq += (r - mean) * (r - mean);
+    std::cout << fmt::format("mean {:.4f}  std {:.4f}  min {:.4f}  max {:.4f}\n", mean,
+                             std::sqrt(sq / returns.size()), *std::min_element(returns.begin(), returns.end()),
+                             *std::max_element(returns.begin(), returns.end()));
+  }
+  return 0;
+}
+
+struct ExportArgs {
+  std::string run, out;
+};
+
+int run_export(const ExportArgs& args) {
+  namespace fs = std::filesystem;
+  const fs::path dir(args.run);
+  for (const char* f : {"config.toml", "agent.pt"})
+    if (!fs::exists(dir / f)) throw Error(fmt::format("'{}' is not a run directory (no {})", args.run, f));
+  const Config config = load_config_file((dir / "config.toml").string());
+  auto env = make_env(config.env);
+  DDPG agent(config, static_cast<std::int64_t>(env->observation_size()), static_cast<std::int64_t>(env->action_size()),
+             torch::kCPU);
+  agent.load((dir / "agent.pt").string());
+  PolicyMetadata meta;
+  meta.env_id = config.env;
+  meta.observation_size = static_cast<std::int64_t>(env->observation_size());
+  meta.action_size = static_cast<std::int64_t>(env->action_size());
+  meta.action_low = env->spec().action_space.low;
+  meta.action_high = env->spec().action_space.high;
+  meta.scale_actions = config.scale_actions;
+  meta.clip_actions = config.clip_actions;
+  meta.preset = config.preset;
+  meta.config_toml = to_toml(config);
+  meta.seed = config.seed;
+  meta.torch_version = build_info().torch_version;
+  if (fs::exists(dir / "summary.json")) {
+    const auto s = nlohmann::json::parse(read_text_file((dir / "summary.json").string()), nullptr, false);
+    if (!s.is_discarded()) {
+      meta.training_steps = s.value("total_steps", 0LL);
+      meta.training_episodes = s.value("episodes", 0);
+      meta.final_test_return = s.value("final_test_mean", 0.0);
+    }
+  }
+  const std::string out = args.out.empty() ? (dir / "actor.pt").string() : args.out;
+  export_actor(agent.actor, ActionMap(env->spec().action_space, config.scale_actions, config.clip_actions), meta, out);
+  std::cout << "wrote " << out << "\n";
+  return 0;
+}
+
+}  // namespace
+
+std::vector<Command> add_policy_commands(CLI::App& app) {
+  auto* eval = app.add_subcommand("eval", "run noise-free episodes of an exported policy (actor.pt)");
+  auto e = std::make_shared<EvalArgs>();
+  eval->add_option("--policy", e->policy, "TorchScript policy file (a run's actor.pt)")->required();
+  eval->add_option("--env", e->env, "environment id (default: the policy's)");
+  eval->add_option("--episodes", e->episodes, "episodes to run")->check(CLI::PositiveNumber);
+  eval->add_option("--seed", e->seed, "seed of the episode starts (default: the run's seed)")->check(CLI::NonNegativeNumber);
+  eval->add_option("--csv", e->csv, "also write per-episode rows to this CSV file");
+  eval->add_option("--device", e->device, "cpu, cuda, cuda:N or auto");
+
+  auto* exp = app.add_subcommand("export", "write actor.pt (TorchScript) from a run directory's saved networks");
+  auto x = std::make_shared<ExportArgs>();
+  exp->add_option("--run", x->run, "run directory")->required();
+  exp->add_option("--out", x->out, "output file (default RUN/actor.pt)");
+  return {{eval, [e] { return run_eval(*e); }}, {exp, [x] { return run_export(*x); }}};
+}
+
+}  // namespace ddpg::cli

@@ -1,0 +1,136 @@
+// ddpg train: one training run into a run directory.
+#include <unistd.h>
+
+#include <ctime>
+#include <iostream>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "ddpg/bench.h"
+#include "ddpg/build_info.h"
+#include "ddpg/config.h"
+#include "ddpg/errors.h"
+#include "ddpg/run_files.h"
+#include "ddpg/trainer.h"
+
+namespace ddpg::cli {
+namespace {
+
+struct TrainArgs {
+  std::string config_path;
+  std::string preset_name;
+  std::vector<std::string> overrides;
+  long long seed = -1;
+  std::string device;
+  std::string out;
+  bool help_config = false;
+  bool print_config = false;
+};
+
+std::string default_run_dir(const Config& c) {
+  const std::time_t now = std::time(nullptr);
+  char stamp[32];
+  std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", std::localtime(&now));
+  return fmt::format("runs/{}_{}_seed{}_{}", c.env, c.noise, c.seed, stamp);
+}
+
+int run_train(const TrainArgs& args) {
+  if (args.help_config) {
+    std::cout << "Config keys (TOML files, --set key=value). Defaults are the report preset.\n\n"
+              << config_reference();
+    return 0;
+  }
+  Config config = args.preset_name.empty() ? report_preset() : preset(args.preset_name);
+  std::string source = args.preset_name.empty() ? "defaults" : "preset " + args.preset_name;
+  if (!args.config_path.empty()) {
+    // The file's keys apply on top of --preset (a `preset` key in the file resets to that preset first).
+    std::string text;
+    try {
+      text = read_text_file(args.config_path);
+    } catch (const Error& e) {
+      throw UsageError(std::string("config file: ") + e.what());
+    }
+    apply_toml(config, text, args.config_path);
+    source = args.config_path;
+  }
+  for (const auto& o : args.overrides) apply_override(config, o);
+  if (args.seed >= 0) config.seed = static_cast<std::uint64_t>(args.seed);
+  if (!args.device.empty()) config.device = args.device;
+  validate(config, args.overrides.empty() ? source : source + " with --set");
+  if (args.print_config) {
+    std::cout << to_toml(config);
+    return 0;
+  }
+
+  const std::string run_dir = args.out.empty() ? default_run_dir(config) : args.out;
+  std::cout << fmt::format("ddpg train: {} / {} noise / seed {} / {} episodes (+{} warm-up) on {} -> {}\n",
+                           config.env, config.noise, config.seed, config.episodes, config.warmup_episodes,
+                           config.device, run_dir)
+            << std::flush;
+  TrainOptions options;
+  options.interactive = isatty(STDOUT_FILENO);
+  const TrainResult r = train(config, run_dir, options);
+  std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); final test return "
+                           "{:.2f} +- {:.2f} over {} episodes\nrun directory: {}\n",
+                           r.total_steps, r.wall_seconds, r.steps_per_second, r.final_test_mean, r.final_test_std,
+                           config.test_episodes, r.run_dir);
+  return 0;
+}
+
+struct BenchArgs {
+  BenchOptions options;
+  bool json = false;
+  bool quick = false;
+};
+
+int run_bench(const BenchArgs& args) {
+  BenchOptions o = args.options;
+  if (args.quick) {
+    o.seconds = 0.2;
+    o.end_to_end_episodes = 1;
+  }
+  const auto rows = run_benchmarks(o);
+  const BuildInfo b = build_info();
+  if (args.json) {
+    std::string s = fmt::format("{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"threads\": {},\n  \"results\": [\n",
+                                b.torch_version, b.blas_at_runtime, o.threads);
+    for (std::size_t i = 0; i < rows.size(); ++i)
+      s += fmt::format("    {{\"name\": \"{}\", \"value\": {}, \"unit\": \"{}\"}}{}\n", rows[i].name, rows[i].value,
+                       rows[i].unit, i + 1 < rows.size() ? "," : "");
+    std::cout << s << "  ]\n}\n";
+    return 0;
+  }
+  std::cout << fmt::format("LibTorch {}, BLAS: {}, threads: {}\n\n", b.torch_version, b.blas_at_runtime, o.threads);
+  std::cout << fmt::format("| {:<36} | {:>12} | {:<8} | {} |\n|{:-<38}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
+                           "unit", "note", "", "", "", "");
+  for (const auto& r : rows)
+    std::cout << fmt::format("| {:<36} | {:>12.4g} | {:<8} | {} |\n", r.name, r.value, r.unit, r.note);
+  return 0;
+}
+
+}  // namespace
+
+std::vector<Command> add_train_commands(CLI::App& app) {
+  auto* train = app.add_subcommand("train", "train a DDPG agent (Algorithm 1) and write a run directory");
+  auto args = std::make_shared<TrainArgs>();
+  train->add_option("--config", args->config_path, "TOML config file (configs/*.toml)");
+  train->add_option("--preset", args->preset_name, "base preset: report (default) or paper");
+  train->add_option("--set", args->overrides, "override a key: --set gamma=0.99 (repeatable)");
+  train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(CLI::NonNegativeNumber);
+  train->add_option("--device", args->device, "cpu, cuda, cuda:N or auto (overrides the config's)");
+  train->add_option("--out", args->out, "run directory (default runs/<env>_<noise>_seed<N>_<time>)");
+  train->add_flag("--help-config", args->help_config, "list every config key with defaults and sources");
+  train->add_flag("--print-config", args->print_config, "print the effective config as TOML and exit");
+  auto* bench = app.add_subcommand("bench", "measure env, acting, update and training speed");
+  auto b = std::make_shared<BenchArgs>();
+  bench->add_option("--threads", b->options.threads, "LibTorch intra-op threads")->check(CLI::PositiveNumber);
+  bench->add_option("--seconds", b->options.seconds, "target seconds per measurement")->check(CLI::PositiveNumber);
+  bench->add_option("--episodes", b->options.end_to_end_episodes, "training episodes of the end-to-end run")
+      ->check(CLI::PositiveNumber);
+  bench->add_flag("--json", b->json, "machine-readable output");
+  bench->add_flag("--quick", b->quick, "short measurements (a smoke test)");
+  return {{train, [args] { return run_train(*args); }}, {bench, [b] { return run_bench(*b); }}};
+}
+
+}  // namespace ddpg::cli

@@ -1,0 +1,142 @@
+#include "ddpg/ddpg.h"
+
+#include <torch/torch.h>
+
+#include "ddpg/errors.h"
+
+namespace ddpg {
+
+torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
+                            const torch::Tensor& next_q, double gamma, bool mask_terminals) {
+  if (mask_terminals) return rewards + gamma * (1.0 - terminals) * next_q;
+  return rewards + gamma * next_q;
+}
+
+DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t action_size, torch::Device device)
+    : config_(config), observation_size_(observation_size), action_size_(action_size), device_(device) {
+  // Algorithm 1: random mu and Q, then the targets as copies. Built on the CPU
+  // so the same seed gives the same initial weights on every device.
+  actor = Actor(observation_size, action_size, config.actor_hidden, config.final_layer_init);
+  actor_target = Actor(observation_size, action_size, config.actor_hidden, config.final_layer_init);
+  critic = Critic(observation_size, action_size, config.critic_hidden, config.critic_action_layer,
+                  config.final_layer_init);
+  critic_target = Critic(observation_size, action_size, config.critic_hidden, config.critic_action_layer,
+                         config.final_layer_init);
+  hard_update(*actor_target, *actor);
+  hard_update(*critic_target, *critic);
+  for (torch::nn::Module* m : {static_cast<torch::nn::Module*>(actor.get()), static_cast<torch::nn::Module*>(actor_target.get()),
+                               static_cast<torch::nn::Module*>(critic.get()), static_cast<torch::nn::Module*>(critic_target.get())})
+    m->to(device);
+  // Targets only ever enter under no_grad.
+  for (auto& p : actor_target->parameters()) p.set_requires_grad(false);
+  for (auto& p : critic_target->parameters()) p.set_requires_grad(false);
+
+  actor_optimizer = std::make_unique<torch::optim::Adam>(actor->parameters(),
+                                                         torch::optim::AdamOptions(config.actor_lr));
+  critic_optimizer = std::make_unique<torch::optim::Adam>(
+      critic->parameters(), torch::optim::AdamOptions(config.critic_lr).weight_decay(config.critic_weight_decay));
+
+  const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  critic_loss_sum_ = torch::zeros({}, f);
+  actor_loss_sum_ = torch::zeros({}, f);
+  q_sum_ = torch::zeros({}, f);
+  act_input_ = torch::zeros({1, observation_size}, f);
+}
+
+void DDPG::act(const float* observation, float* action) {
+  torch::NoGradGuard no_grad;
+  const auto obs = torch::from_blob(const_cast<float*>(observation), {1, observation_size_}, torch::kFloat32);
+  torch::Tensor mu;
+  if (device_.is_cpu()) {
+    mu = actor->forward(obs);
+  } else {
+    act_input_.copy_(obs);
+    mu = actor->forward(act_input_).to(torch::kCPU);
+  }
+  std::copy(mu.data_ptr<float>(), mu.data_ptr<float>() + action_size_, action);
+}
+
+void DDPG::update(const Batch& b) {
+  // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
+  torch::Tensor y;
+  {
+    torch::NoGradGuard no_grad;
+    const auto next_q = critic_target->forward(b.next_states, actor_target->forward(b.next_states));
+    y = td_target(b.rewards, b.terminals, next_q, config_.gamma, config_.mask_terminals);
+  }
+
+  // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
+  const auto q = critic->forward(b.states, b.actions);
+  const auto critic_loss = torch::mse_loss(q, y);
+  critic_optimizer->zero_grad();
+  critic_loss.backward();
+  critic_optimizer->step();
+
+  // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
+  // against the just-updated critic (the critic's own gradients from this
+  // backward are cleared by its next zero_grad, as in the reference).
+  const auto actor_loss = -critic->forward(b.states, actor->forward(b.states)).mean();
+  actor_optimizer->zero_grad();
+  actor_loss.backward();
+  actor_optimizer->step();
+
+  // Update the target networks
+  soft_update(*actor_target, *actor, config_.tau);
+  soft_update(*critic_target, *critic, config_.tau);
+
+  {
+    torch::NoGradGuard no_grad;
+    critic_loss_sum_.add_(critic_loss.detach());
+    actor_loss_sum_.add_(actor_loss.detach());
+    q_sum_.add_(q.detach().mean());
+  }
+  ++updates_since_stats_;
+}
+
+UpdateStats DDPG::take_update_stats() {
+  UpdateStats s;
+  s.updates = updates_since_stats_;
+  if (s.updates > 0) {
+    const double n = static_cast<double>(s.updates);
+    s.critic_loss = critic_loss_sum_.item<double>() / n;
+    s.actor_loss = actor_loss_sum_.item<double>() / n;
+    s.mean_q = q_sum_.item<double>() / n;
+  }
+  critic_loss_sum_.zero_();
+  actor_loss_sum_.zero_();
+  q_sum_.zero_();
+  updates_since_stats_ = 0;
+  return s;
+}
+
+void DDPG::save(const std::string& path) const {
+  torch::serialize::OutputArchive archive;
+  const std::pair<const char*, const torch::nn::Module*> nets[] = {
+      {"actor", actor.get()}, {"actor_target", actor_target.get()},
+      {"critic", critic.get()}, {"critic_target", critic_target.get()}};
+  for (const auto& [name, net] : nets) {
+    torch::serialize::OutputArchive sub;
+    net->save(sub);
+    archive.write(name, sub);
+  }
+  archive.save_to(path);
+}
+
+void DDPG::load(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path, device_);
+    const std::pair<const char*, torch::nn::Module*> nets[] = {
+        {"actor", actor.get()}, {"actor_target", actor_target.get()},
+        {"critic", critic.get()}, {"critic_target", critic_target.get()}};
+    for (const auto& [name, net] : nets) {
+      torch::serialize::InputArchive sub;
+      archive.read(name, sub);
+      net->load(sub);
+    }
+  } catch (const c10::Error& e) {
+    throw Error("cannot load networks from '" + path + "': " + e.what_without_backtrace());
+  }
+}
+
+}  // namespace ddpg

@@ -1,0 +1,180 @@
+#include "ddpg/policy.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "ddpg/build_info.h"
+#include "ddpg/errors.h"
+
+namespace ddpg {
+namespace {
+
+std::string float_list(const std::vector<double>& v) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < v.size(); ++i) s += fmt::format("{}{:.9g}", i ? ", " : "", v[i]);
+  return s + "]";
+}
+
+// A child module like nn.Linear: weight [out, in], bias [out].
+torch::jit::Module linear_module(const torch::nn::Linear& layer, const std::shared_ptr<torch::jit::CompilationUnit>& cu) {
+  torch::jit::Module m("__torch__.ddpg.Linear", cu, /*shouldMangle=*/true);
+  m.register_attribute("training", c10::BoolType::get(), false);
+  m.register_parameter("weight", layer->weight.detach().to(torch::kCPU).clone(), false);
+  m.register_parameter("bias", layer->bias.detach().to(torch::kCPU).clone(), false);
+  m.define(R"(
+def forward(self, x):
+    return torch.addmm(self.bias, x, self.weight.t())
+)");
+  return m;
+}
+
+// forward(): the actor, then the same clip and scale as ActionMap. Children are
+// called as .forward(): Module::define compiles `self` as a plain class, which
+// has no __call__.
+std::string policy_source(const ActionMap& actions) {
+  std::vector<double> lo, hi, env_lo, half_range;
+  for (std::size_t i = 0; i < actions.size(); ++i) {
+    lo.push_back(actions.actor_low(i));
+    hi.push_back(actions.actor_high(i));
+    env_lo.push_back(actions.env_low()[i]);
+    half_range.push_back(0.5 * (actions.env_high()[i] - actions.env_low()[i]));
+  }
+  std::string s = R"(
+def forward(self, obs):
+    x = obs
+    one = obs.dim() == 1
+    if one:
+        x = obs.unsqueeze(0)
+    y = torch.relu(self.linear1.forward(x))
+    y = torch.relu(self.linear2.forward(y))
+    y = torch.tanh(self.linear3.forward(y))
+)";
+  if (actions.clips()) {
+    s += fmt::format("    y = torch.max(torch.min(y, torch.tensor({}, dtype=y.dtype, device=y.device)), "
+                     "torch.tensor({}, dtype=y.dtype, device=y.device))\n",
+                     float_list(hi), float_list(lo));
+  }
+  if (actions.scales()) {
+    s += fmt::format("    y = (y + 1.0) * torch.tensor({}, dtype=y.dtype, device=y.device) + "
+                     "torch.tensor({}, dtype=y.dtype, device=y.device)\n",
+                     float_list(half_range), float_list(env_lo));
+  }
+  s += R"(    if one:
+        y = y.squeeze(0)
+    return y
+)";
+  return s;
+}
+
+}  // namespace
+
+std::string PolicyMetadata::to_json() const {
+  nlohmann::json j;
+  j["format_version"] = format_version;
+  j["env_id"] = env_id;
+  j["observation_size"] = observation_size;
+  j["action_size"] = action_size;
+  j["action_low"] = action_low;
+  j["action_high"] = action_high;
+  j["scale_actions"] = scale_actions;
+  j["clip_actions"] = clip_actions;
+  j["preset"] = preset;
+  j["config_toml"] = config_toml;
+  j["seed"] = seed;
+  j["training_steps"] = training_steps;
+  j["training_episodes"] = training_episodes;
+  j["final_test_return"] = final_test_return;
+  j["torch_version"] = torch_version;
+  return j.dump(2);
+}
+
+PolicyMetadata PolicyMetadata::from_json(const std::string& text, const std::string& source) {
+  try {
+    const auto j = nlohmann::json::parse(text);
+    PolicyMetadata m;
+    m.format_version = j.at("format_version").get<int>();
+    if (m.format_version != kFormatVersion)
+      throw Error(fmt::format("{}: policy format version {} is not supported (this build reads {})", source,
+                              m.format_version, kFormatVersion));
+    m.env_id = j.at("env_id").get<std::string>();
+    m.observation_size = j.at("observation_size").get<std::int64_t>();
+    m.action_size = j.at("action_size").get<std::int64_t>();
+    m.action_low = j.at("action_low").get<std::vector<double>>();
+    m.action_high = j.at("action_high").get<std::vector<double>>();
+    m.scale_actions = j.at("scale_actions").get<bool>();
+    m.clip_actions = j.at("clip_actions").get<bool>();
+    m.preset = j.at("preset").get<std::string>();
+    m.config_toml = j.at("config_toml").get<std::string>();
+    m.seed = j.at("seed").get<std::uint64_t>();
+    m.training_steps = j.at("training_steps").get<std::int64_t>();
+    m.training_episodes = j.at("training_episodes").get<int>();
+    m.final_test_return = j.at("final_test_return").get<double>();
+    m.torch_version = j.at("torch_version").get<std::string>();
+    return m;
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(source + ": invalid policy metadata: " + e.what());
+  }
+}
+
+void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {
+  auto cu = std::make_shared<torch::jit::CompilationUnit>();
+  torch::jit::Module policy("__torch__.ddpg.Policy", cu, /*shouldMangle=*/true);
+  policy.register_attribute("training", c10::BoolType::get(), false);
+  policy.register_module("linear1", linear_module(actor->linear1, cu));
+  policy.register_module("linear2", linear_module(actor->linear2, cu));
+  policy.register_module("linear3", linear_module(actor->linear3, cu));
+  policy.define(policy_source(actions));
+  torch::jit::ExtraFilesMap extra{{"metadata.json", metadata.to_json()}};
+  try {
+    policy.save(path, extra);
+  } catch (const c10::Error& e) {
+    throw Error("cannot write policy '" + path + "': " + e.what_without_backtrace());
+  }
+}
+
+Policy::Policy(torch::jit::Module module, PolicyMetadata metadata, torch::Device device)
+    : module_(std::move(module)), metadata_(std::move(metadata)), device_(device) {}
+
+Policy Policy::load(const std::string& path, torch::Device device) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw Error("policy file '" + path + "' does not exist");
+  if (std::filesystem::is_directory(path, ec)) throw Error("policy path '" + path + "' is a directory, not a file");
+  torch::jit::ExtraFilesMap extra{{"metadata.json", ""}};
+  torch::jit::Module module;
+  try {
+    module = torch::jit::load(path, device, extra);
+  } catch (const c10::Error& e) {
+    std::string why = e.what_without_backtrace();
+    why = why.substr(0, why.find('\n'));
+    throw Error("'" + path + "' is not a readable TorchScript policy (corrupt, truncated or another format): " + why);
+  } catch (const std::exception& e) {
+    throw Error("'" + path + "' is not a readable TorchScript policy: " + e.what());
+  }
+  if (extra["metadata.json"].empty()) throw Error("'" + path + "' has no metadata.json: not a ddpg policy");
+  module.eval();
+  return Policy(std::move(module), PolicyMetadata::from_json(extra["metadata.json"], path), device);
+}
+
+torch::Tensor Policy::forward(const torch::Tensor& observations) {
+  torch::NoGradGuard no_grad;
+  return module_.forward({observations.to(device_, torch::kFloat32)}).toTensor();
+}
+
+std::vector<double> Policy::act(const std::vector<float>& observation) {
+  if (static_cast<std::int64_t>(observation.size()) != metadata_.observation_size)
+    throw Error(fmt::format("observation has {} values, the policy ({}) takes {}", observation.size(),
+                            metadata_.env_id, metadata_.observation_size));
+  for (std::size_t i = 0; i < observation.size(); ++i)
+    if (!std::isfinite(observation[i]))
+      throw Error(fmt::format("observation[{}] is {}, not a finite number", i, observation[i]));
+  const auto obs = torch::from_blob(const_cast<float*>(observation.data()),
+                                    {static_cast<std::int64_t>(observation.size())}, torch::kFloat32);
+  const auto y = forward(obs).to(torch::kCPU, torch::kFloat64).contiguous();
+  return std::vector<double>(y.data_ptr<double>(), y.data_ptr<double>() + y.numel());
+}
+
+}  // namespace ddpg

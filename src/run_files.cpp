@@ -1,0 +1,83 @@
+#include "ddpg/run_files.h"
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "ddpg/errors.h"
+
+namespace ddpg {
+
+namespace fs = std::filesystem;
+
+CsvWriter::CsvWriter(const std::string& path, const std::vector<std::string>& header) : path_(path) {
+  file_ = std::fopen(path.c_str(), "w");
+  if (!file_) throw Error("cannot write '" + path + "': " + std::strerror(errno));
+  row(header);
+}
+
+CsvWriter::~CsvWriter() {
+  if (file_) std::fclose(file_);
+}
+
+CsvWriter::CsvWriter(CsvWriter&& other) noexcept : path_(std::move(other.path_)), file_(other.file_) {
+  other.file_ = nullptr;
+}
+
+CsvWriter& CsvWriter::operator=(CsvWriter&& other) noexcept {
+  if (this != &other) {
+    if (file_) std::fclose(file_);
+    path_ = std::move(other.path_);
+    file_ = other.file_;
+    other.file_ = nullptr;
+  }
+  return *this;
+}
+
+void CsvWriter::row(const std::vector<std::string>& cells) {
+  std::string line;
+  for (std::size_t i = 0; i < cells.size(); ++i) line += (i ? "," : "") + cells[i];
+  line += '\n';
+  if (std::fwrite(line.data(), 1, line.size(), file_) != line.size() || std::fflush(file_) != 0)
+    throw Error("cannot write '" + path_ + "': " + std::strerror(errno));
+}
+
+std::string format_number(double value) { return fmt::format("{}", value); }
+
+void write_text_file(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.flush();
+  if (!out) throw Error("cannot write '" + path + "': " + std::strerror(errno));
+}
+
+std::string read_text_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot read '" + path + "': " + std::strerror(errno));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+void create_run_directory(const std::string& path) {
+  std::error_code ec;
+  if (fs::exists(path, ec)) {
+    if (!fs::is_directory(path, ec)) throw Error("output path '" + path + "' exists and is not a directory");
+    if (!fs::is_empty(path, ec))
+      throw Error("output directory '" + path + "' already exists and is not empty (choose another --out)");
+  }
+  fs::create_directories(path, ec);
+  if (ec) throw Error("cannot create output directory '" + path + "': " + ec.message());
+  // Probe writability now rather than after the first episode.
+  const std::string probe = (fs::path(path) / ".write-test").string();
+  std::FILE* f = std::fopen(probe.c_str(), "w");
+  if (!f) throw Error("output directory '" + path + "' is not writable: " + std::strerror(errno));
+  std::fclose(f);
+  fs::remove(probe, ec);
+}
+
+}  // namespace ddpg
