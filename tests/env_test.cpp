@@ -160,22 +160,39 @@ TEST(MountainCar, ForceClippedButPenaltyUsesUnclippedAction) {
   EXPECT_EQ(ta.observation, tb.observation);  // force = clip(3) = 1
   EXPECT_DOUBLE_EQ(ta.reward, -(3.0 * 3.0) * 0.1);
   EXPECT_DOUBLE_EQ(tb.reward, -0.1);
-  // v = 0 + 1*0.0015 - 0.0025 cos(3 * float32(-0.5)); double arithmetic, float32 store.
-  const double p0 = static_cast<float>(-0.5);
+  // v = 0 + 1*0.0015 - 0.0025 cos(3 * -0.5); double arithmetic, float32 store.
+  const double p0 = -0.5;
   const double v = 0.0015 - 0.0025 * std::cos(3.0 * p0);
   EXPECT_EQ(ta.observation[1], static_cast<float>(v));
   EXPECT_EQ(ta.observation[0], static_cast<float>(p0 + v));
 }
 
-TEST(MountainCar, StateIsFloat32ArithmeticIsDouble) {
+TEST(MountainCar, StepStoresFloat32ArithmeticIsDouble) {
   MountainCarContinuous m;
-  m.set_state({-0.5234, 0.0123});
-  const double p = static_cast<float>(-0.5234), v0 = static_cast<float>(0.0123);
-  const double v = v0 + (0.3 * 0.0015 - 0.0025 * std::cos(3.0 * p));
-  const auto t = step1(m, 0.3);
+  m.set_state({-0.5234, 0.0123});  // kept in double, like Gymnasium's float64 reset array
+  EXPECT_EQ(m.state()[0], -0.5234);
+  double p = -0.5234, v = 0.0123;
+  v = v + (0.3 * 0.0015 - 0.0025 * std::cos(3.0 * p));
+  p = p + v;
+  auto t = step1(m, 0.3);
   EXPECT_EQ(t.observation[1], static_cast<float>(v));
-  EXPECT_EQ(t.observation[0], static_cast<float>(p + v));
-  EXPECT_EQ(m.state()[0], static_cast<double>(static_cast<float>(p + v)));
+  EXPECT_EQ(t.observation[0], static_cast<float>(p));
+  EXPECT_EQ(m.state()[0], static_cast<double>(static_cast<float>(p)));  // stored as float32
+  // The next step starts from the float32 values, computed in double.
+  const double p1 = static_cast<float>(p), v1 = static_cast<float>(v);
+  const double v2 = v1 + (0.3 * 0.0015 - 0.0025 * std::cos(3.0 * p1));
+  t = step1(m, 0.3);
+  EXPECT_EQ(t.observation[1], static_cast<float>(v2));
+  EXPECT_EQ(t.observation[0], static_cast<float>(p1 + v2));
+}
+
+TEST(MountainCar, ResetPositionStaysDoubleUntilTheFirstStep) {
+  MountainCarContinuous m;
+  m.reset(std::uint64_t{3});
+  const double p = m.state()[0];
+  EXPECT_NE(p, static_cast<double>(static_cast<float>(p)));  // not rounded (true for almost every seed)
+  const double v = 0.0 + (0.0 - 0.0025 * std::cos(3.0 * p));
+  EXPECT_EQ(step1(m, 0.0).observation[0], static_cast<float>(p + v));
 }
 
 TEST(MountainCar, VelocityClippedAtMaxSpeed) {
@@ -184,7 +201,7 @@ TEST(MountainCar, VelocityClippedAtMaxSpeed) {
   m.set_state({-M_PI / 6, 0.0699});
   auto t = step1(m, 1.0);
   EXPECT_EQ(t.observation[1], static_cast<float>(0.07));
-  EXPECT_EQ(t.observation[0], static_cast<float>(static_cast<double>(static_cast<float>(-M_PI / 6)) + 0.07));
+  EXPECT_EQ(t.observation[0], static_cast<float>(-M_PI / 6 + 0.07));
   m.set_state({-M_PI / 6, -0.0699});
   t = step1(m, -1.0);
   EXPECT_EQ(t.observation[1], static_cast<float>(-0.07));
@@ -201,7 +218,7 @@ TEST(MountainCar, LeftWallStopsTheCarAndFloat32PositionIsReclipped) {
   EXPECT_FALSE(t.terminated);
   // Still pushing left into the wall: the stored -1.2000000476837158 plus a
   // negative velocity is clipped to -1.2 again and the velocity zeroed.
-  m.set_state({-1.2, -0.01});
+  m.set_state({-1.2000000476837158, -0.01});
   t = step1(m, -1.0);
   EXPECT_DOUBLE_EQ(m.state()[0], -1.2000000476837158);
   EXPECT_EQ(t.observation[1], 0.0f);
@@ -220,8 +237,7 @@ TEST(MountainCar, RightBoundClipsPositionOnlyAndGoalTerminates) {
   const auto t = step1(m, 1.0);
   EXPECT_EQ(t.observation[0], static_cast<float>(0.6));
   // No wall on the right: the velocity is not zeroed.
-  const double v = std::min(0.07, static_cast<double>(static_cast<float>(0.07)) + 0.0015 -
-                                      0.0025 * std::cos(3.0 * static_cast<float>(0.59)));
+  const double v = std::min(0.07, 0.07 + 0.0015 - 0.0025 * std::cos(3.0 * 0.59));
   EXPECT_EQ(t.observation[1], static_cast<float>(v));
   EXPECT_TRUE(t.terminated);
   EXPECT_DOUBLE_EQ(t.reward, 100.0 - 0.1);

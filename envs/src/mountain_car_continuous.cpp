@@ -18,19 +18,20 @@ MountainCarContinuous::MountainCarContinuous() {
 double MountainCarContinuous::height(double x) { return 0.45 * std::sin(3.0 * x) + 0.55; }
 
 void MountainCarContinuous::observe(float* observation) const {
-  observation[0] = position_;
-  observation[1] = velocity_;
+  observation[0] = static_cast<float>(position_);
+  observation[1] = static_cast<float>(velocity_);
 }
 
 void MountainCarContinuous::reset_state() {
-  // uniform(low=-0.6, high=-0.4): -0.6 + 0.19999999999999996 * U(0, 1).
-  position_ = static_cast<float>(rng().uniform(-0.6, -0.4));
-  velocity_ = 0.0f;
+  // uniform(low=-0.6, high=-0.4): -0.6 + 0.19999999999999996 * U(0, 1),
+  // kept in double until the first step (Gymnasium's reset array is float64).
+  position_ = rng().uniform(-0.6, -0.4);
+  velocity_ = 0.0;
 }
 
 StepResult MountainCarContinuous::step_dynamics(const double* action, float* observation) {
   const double a = action[0];
-  // Double arithmetic on the float32 state, as numpy 1.x does with python floats.
+  // Double arithmetic on the stored state, as numpy 1.x does with python floats.
   double position = position_;
   double velocity = velocity_;
   const double force = std::min(std::max(a, kMinAction), kMaxAction);
@@ -48,15 +49,15 @@ StepResult MountainCarContinuous::step_dynamics(const double* action, float* obs
   double reward = terminated ? 100.0 : 0.0;
   reward -= (a * a) * 0.1;  // the UNCLIPPED action pays the energy penalty
 
-  position_ = static_cast<float>(position);
+  position_ = static_cast<float>(position);  // the float32 store
   velocity_ = static_cast<float>(velocity);
   observe(observation);
   return {reward, terminated, false};
 }
 
 void MountainCarContinuous::assign_state(const std::vector<double>& state) {
-  position_ = static_cast<float>(state[0]);
-  velocity_ = static_cast<float>(state[1]);
+  position_ = state[0];
+  velocity_ = state[1];
 }
 
 }  // namespace ddpg

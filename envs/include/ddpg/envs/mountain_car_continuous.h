@@ -1,8 +1,10 @@
 #pragma once
 // MountainCarContinuous-v0, reproducing
 // gymnasium/envs/classic_control/continuous_mountain_car.py (identical
-// dynamics in gym 0.21). The state is stored as float32 after every step,
-// arithmetic inside a step is double, as numpy 1.x does it.
+// dynamics in gym 0.21). step() stores the state as float32 (Gymnasium's
+// np.array(..., dtype=np.float32)) and computes in double on those values,
+// as numpy 1.x does; reset() and set_state() keep the state as given, in
+// double, like Gymnasium's float64 reset array.
 #include "ddpg/envs/env.h"
 
 namespace ddpg {
@@ -30,13 +32,12 @@ class MountainCarContinuous final : public Env {
  protected:
   void reset_state() override;
   StepResult step_dynamics(const double* action, float* observation) override;
-  // Rounds to float32, as Gymnasium's float32 state array would.
   void assign_state(const std::vector<double>& state) override;
 
  private:
   EnvSpec spec_;
-  float position_ = 0.0f;
-  float velocity_ = 0.0f;
+  double position_ = 0.0;
+  double velocity_ = 0.0;
 };
 
 }  // namespace ddpg
