@@ -44,6 +44,18 @@ int main(int argc, char** argv) {
   for (auto add : {ddpg::cli::add_env_commands, ddpg::cli::add_train_commands, ddpg::cli::add_policy_commands})
     for (auto& c : add(app)) commands.push_back(c);
 
+  if (argc > 1 && argv[1][0] != '-') {
+    bool known = false;
+    std::string names;
+    for (const auto* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+      known = known || sub->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::cerr << "ddpg: unknown command '" << argv[1] << "' (commands: " << names << ")\n";
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::Success& e) {

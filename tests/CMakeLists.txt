@@ -1,0 +1,51 @@
+# googletest: Debian's package, else the sources (Debian's /usr/src/googletest
+# or a staged copy in DDPG_DEPS_DIR/googletest, for the GPU machine).
+find_package(GTest QUIET)
+if(NOT TARGET GTest::gtest_main)
+  set(_gtest_src "")
+  foreach(dir ${DDPG_DEPS_DIR}/googletest /usr/src/googletest)
+    if(EXISTS ${dir}/CMakeLists.txt AND _gtest_src STREQUAL "")
+      set(_gtest_src ${dir})
+    endif()
+  endforeach()
+  if(_gtest_src STREQUAL "")
+    message(FATAL_ERROR "ddpg: googletest not found: install libgtest-dev or stage its sources")
+  endif()
+  set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+  add_subdirectory(${_gtest_src} ${CMAKE_BINARY_DIR}/googletest EXCLUDE_FROM_ALL)
+  add_library(GTest::gtest_main ALIAS gtest_main)
+endif()
+include(GoogleTest)
+
+add_executable(env_tests env_test.cpp)
+target_link_libraries(env_tests PRIVATE ddpg_envs GTest::gtest_main)
+gtest_discover_tests(env_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(ddpg_tests
+  config_test.cpp
+  networks_test.cpp
+  replay_buffer_test.cpp
+  exploration_test.cpp
+  ddpg_test.cpp
+  policy_test.cpp)
+target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_dep_toml GTest::gtest_main)
+target_compile_definitions(ddpg_tests PRIVATE DDPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+if(DDPG_USE_PCH)
+  target_precompile_headers(ddpg_tests REUSE_FROM ddpg_core)
+endif()
+gtest_discover_tests(ddpg_tests DISCOVERY_TIMEOUT 120
+  PROPERTIES ENVIRONMENT "DDPG_TEST_TMP=${CMAKE_BINARY_DIR}/test-tmp")
+
+# End-to-end tests of the `ddpg` program (bad input, replay parity, training
+# smoke and determinism, eval, Python interop).
+find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT DDPG_PYTHON)
+  find_program(DDPG_PYTHON NAMES python3)
+endif()
+foreach(script cli_test env_parity_test train_test policy_python_test)
+  add_test(NAME ${script}
+    COMMAND ${DDPG_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/${script}.py
+            --ddpg $<TARGET_FILE:ddpg_cli> --tmp ${CMAKE_BINARY_DIR}/test-tmp/${script}
+            --source ${PROJECT_SOURCE_DIR} --tests-binary $<TARGET_FILE:ddpg_tests>)
+endforeach()
+set_tests_properties(train_test policy_python_test PROPERTIES TIMEOUT 600)

@@ -1,0 +1,152 @@
+"""`ddpg env replay` against a numpy transcription of Gymnasium's step().
+
+The oracle below restates gymnasium/envs/classic_control/pendulum.py and
+continuous_mountain_car.py (Gymnasium 1.x; gym 0.21 has the same dynamics)
+statement by statement with numpy scalars, so numpy 1.x's promotion rules
+(float32 state combined with Python floats computes in float64) apply as they
+do in Gymnasium. Random states (also outside the usual ranges) and random
+actions (also out of bounds) must match within 1e-6 with identical flags.
+"""
+import math
+import os
+import random
+import unittest
+
+import numpy as np
+
+import harness
+
+
+def angle_normalize(x):
+    return ((x + np.pi) % (2 * np.pi)) - np.pi
+
+
+class PendulumOracle:
+    max_speed, max_torque, dt, g, m, l = 8, 2.0, 0.05, 10.0, 1.0, 1.0
+    limit = 200
+
+    def __init__(self, state):
+        self.state = np.array(state, dtype=np.float64)
+        self.t = 0
+
+    def step(self, action):
+        th, thdot = self.state
+        g, m, l, dt = self.g, self.m, self.l, self.dt
+        u = np.clip(np.array(action), -self.max_torque, self.max_torque)[0]
+        costs = angle_normalize(th) ** 2 + 0.1 * thdot**2 + 0.001 * (u**2)
+        newthdot = thdot + (3 * g / (2 * l) * np.sin(th) + 3.0 / (m * l**2) * u) * dt
+        newthdot = np.clip(newthdot, -self.max_speed, self.max_speed)
+        newth = th + newthdot * dt
+        self.state = np.array([newth, newthdot])
+        obs = np.array([np.cos(newth), np.sin(newth), newthdot], dtype=np.float32)
+        self.t += 1
+        return obs, -costs, False, self.t >= self.limit
+
+
+class MountainCarOracle:
+    min_action, max_action, min_position, max_position = -1.0, 1.0, -1.2, 0.6
+    max_speed, goal_position, goal_velocity, power = 0.07, 0.45, 0, 0.0015
+    limit = 999
+
+    def __init__(self, state):
+        self.state = np.array(state)  # float64, as after Gymnasium's reset
+        self.t = 0
+
+    def step(self, action):
+        position = self.state[0]
+        velocity = self.state[1]
+        force = min(max(action[0], self.min_action), self.max_action)
+        velocity += force * self.power - 0.0025 * math.cos(3 * position)
+        if velocity > self.max_speed:
+            velocity = self.max_speed
+        if velocity < -self.max_speed:
+            velocity = -self.max_speed
+        position += velocity
+        if position > self.max_position:
+            position = self.max_position
+        if position < self.min_position:
+            position = self.min_position
+        if position == self.min_position and velocity < 0:
+            velocity = 0
+        terminated = bool(position >= self.goal_position and velocity >= self.goal_velocity)
+        reward = 0
+        if terminated:
+            reward = 100.0
+        reward -= math.pow(action[0], 2) * 0.1
+        self.state = np.array([position, velocity], dtype=np.float32)
+        self.t += 1
+        return self.state.copy(), reward, terminated, self.t >= self.limit
+
+
+class ReplayParity(unittest.TestCase):
+    def replay(self, env_id, oracle, state, actions, name):
+        path = os.path.join(harness.ARGS.tmp, name + ".txt")
+        with open(path, "w") as f:
+            f.write("".join(f"{a!r}\n" for a in actions))
+        r = harness.ddpg("env", "replay", "--env", env_id, f"--state={state[0]!r},{state[1]!r}", "--actions", path,
+                         check=True)
+        lines = r.stdout.strip().splitlines()
+        header = lines[0].split(",")
+        n_obs = sum(h.startswith("obs_") for h in header)
+        self.assertEqual(header, ["t", "action"] + [f"obs_{i}" for i in range(n_obs)] +
+                         ["reward", "terminated", "truncated"])
+        expected = []
+        for a in actions:
+            obs, rew, term, trunc = oracle.step(np.array([a], dtype=np.float64))
+            expected.append((obs, rew, term, trunc))
+            if term or trunc:
+                break
+        rows = [l.split(",") for l in lines[1:]]
+        self.assertEqual(len(rows), len(expected), f"{name}: step count")
+        worst = 0.0
+        for t, (row, (obs, rew, term, trunc)) in enumerate(zip(rows, expected)):
+            self.assertEqual(int(row[0]), t)
+            got_obs = np.array([float(x) for x in row[2:2 + n_obs]])
+            worst = max(worst, float(np.max(np.abs(got_obs - obs.astype(np.float64)))), abs(float(row[2 + n_obs]) - rew))
+            self.assertEqual((row[3 + n_obs], row[4 + n_obs]), (str(int(term)), str(int(trunc))), f"{name} t={t}")
+        self.assertLessEqual(worst, 1e-6, f"{name}: max abs difference {worst}")
+        return worst, len(rows)
+
+    def test_pendulum_random_states_and_actions(self):
+        rng = random.Random(1)
+        worst = 0
+        for case in range(25):
+            state = (rng.uniform(-3 * math.pi, 3 * math.pi), rng.uniform(-10, 10))
+            actions = [rng.uniform(-3, 3) for _ in range(200)]
+            w, n = self.replay("Pendulum-v1", PendulumOracle(state), state, actions, f"pendulum{case}")
+            self.assertEqual(n, 200)  # truncated exactly at 200
+            worst = max(worst, w)
+        print(f"Pendulum-v1: 25 x 200 steps, max abs difference {worst:.3g}")
+
+    def test_mountain_car_random_states_and_actions(self):
+        rng = random.Random(2)
+        worst = 0
+        for case in range(15):
+            state = (rng.uniform(-1.25, 0.65), rng.uniform(-0.08, 0.08))
+            actions = [rng.uniform(-1.5, 1.5) for _ in range(999)]
+            w, _ = self.replay("MountainCarContinuous-v0", MountainCarOracle(state), state, actions, f"mc{case}")
+            worst = max(worst, w)
+        print(f"MountainCarContinuous-v0: 15 random cases, max abs difference {worst:.3g}")
+
+    def test_mountain_car_goal_wall_and_truncation(self):
+        # Bang-bang on the velocity's sign reaches the goal; full reverse hits the wall; zero force truncates.
+        for name, policy, start in [("goal", lambda s: 1.3 if s[1] >= 0 else -1.3, (-0.5, 0.0)),
+                                    ("wall", lambda s: -1.0, (-0.9, -0.05)),
+                                    ("idle", lambda s: 0.0, (-0.55, 0.0))]:
+            probe = MountainCarOracle(start)
+            actions, s = [], probe.state
+            for _ in range(999):
+                a = policy(s)
+                actions.append(a)
+                s, _, term, trunc = probe.step([a])
+                if term or trunc:
+                    break
+            w, n = self.replay("MountainCarContinuous-v0", MountainCarOracle(start), start, actions, "mc_" + name)
+            if name == "goal":
+                self.assertLess(n, 999)
+            if name == "idle":
+                self.assertEqual(n, 999)
+
+
+if __name__ == "__main__":
+    harness.main()

@@ -1,0 +1,151 @@
+"""`ddpg train` end to end: every output file, determinism, presets, eval and export."""
+import csv
+import filecmp
+import json
+import os
+import re
+import unittest
+
+import harness
+
+SHORT = ["--set", "episodes=2", "--set", "test_episodes=3", "--set", "test_every=1"]
+
+
+def read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall(path):
+    rows = read_csv(path)
+    for r in rows:
+        r.pop("wall_s", None)
+    return rows
+
+
+class Train(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.run_a = harness.tmp("run_a")
+        cls.run_b = harness.tmp("run_b")
+        harness.ddpg("train", *SHORT, "--seed", "7", "--out", cls.run_a, check=True)
+        harness.ddpg("train", *SHORT, "--seed", "7", "--out", cls.run_b, check=True)
+
+    def test_smoke_run_writes_every_output_file(self):
+        for name in ["config.toml", "episodes.csv", "eval.csv", "agent.pt", "actor.pt", "summary.json"]:
+            path = os.path.join(self.run_a, name)
+            self.assertTrue(os.path.getsize(path) > 0, name)
+        episodes = read_csv(os.path.join(self.run_a, "episodes.csv"))
+        self.assertEqual(list(episodes[0].keys()),
+                         ["episode", "total_steps", "return", "length", "eps", "critic_loss", "actor_loss", "mean_q",
+                          "updates", "wall_s"])
+        self.assertEqual([r["episode"] for r in episodes], ["0", "1"])
+        self.assertEqual([r["total_steps"] for r in episodes], ["600", "800"])  # 2 warm-up episodes of 200 first
+        self.assertEqual([float(r["eps"]) for r in episodes], [0.9, 0.9 * 0.95])
+        self.assertEqual([r["updates"] for r in episodes], ["200", "200"])  # one update per step (buffer >= 256)
+        for r in episodes:
+            self.assertTrue(-16.3 * 200 <= float(r["return"]) <= 0)
+            self.assertGreater(float(r["critic_loss"]), 0)
+        evals = read_csv(os.path.join(self.run_a, "eval.csv"))
+        self.assertEqual(len(evals), 2 * 3)  # after each of the 2 episodes, 3 test episodes
+        self.assertEqual({r["after_episode"] for r in evals}, {"0", "1"})
+        summary = json.load(open(os.path.join(self.run_a, "summary.json")))
+        self.assertEqual(summary["total_steps"], 800)
+        final = [float(r["return"]) for r in evals if r["after_episode"] == "1"]
+        self.assertAlmostEqual(summary["final_test_mean"], sum(final) / 3, places=9)
+        config = open(os.path.join(self.run_a, "config.toml")).read()
+        self.assertIn("seed = 7\n", config)
+        self.assertIn("episodes = 2\n", config)
+
+    def test_same_seed_same_csvs(self):
+        self.assertEqual(without_wall(os.path.join(self.run_a, "episodes.csv")),
+                         without_wall(os.path.join(self.run_b, "episodes.csv")))
+        self.assertTrue(filecmp.cmp(os.path.join(self.run_a, "eval.csv"), os.path.join(self.run_b, "eval.csv"), shallow=False))
+        self.assertTrue(filecmp.cmp(os.path.join(self.run_a, "config.toml"), os.path.join(self.run_b, "config.toml"), shallow=False))
+
+    def test_other_seed_other_run(self):
+        other = harness.tmp("run_c")
+        harness.ddpg("train", *SHORT, "--seed", "8", "--out", other, check=True)
+        self.assertNotEqual(without_wall(os.path.join(self.run_a, "episodes.csv")),
+                            without_wall(os.path.join(other, "episodes.csv")))
+
+    def test_eval_repeats_the_runs_final_test(self):
+        # Default seed = the run's, so the first episodes are the final test's starts,
+        # now driven through the exported TorchScript policy instead of the live actor.
+        csv_path = os.path.join(harness.ARGS.tmp, "eval_out.csv")
+        r = harness.ddpg("eval", "--policy", os.path.join(self.run_a, "actor.pt"), "--episodes", "3", "--csv", csv_path,
+                         check=True)
+        printed = [float(x) for x in re.findall(r"return\s+(-?[\d.]+)", r.stdout)]
+        final = [float(x["return"]) for x in read_csv(os.path.join(self.run_a, "eval.csv")) if x["after_episode"] == "1"]
+        self.assertEqual(len(printed), 3)
+        for p, f in zip(printed, final):
+            self.assertAlmostEqual(p, f, places=3)
+        from_csv = [float(x["return"]) for x in read_csv(csv_path)]
+        for c, f in zip(from_csv, final):
+            self.assertAlmostEqual(c, f, places=6)
+        m = re.search(r"mean (-?[\d.]+)\s+std ([\d.]+)\s+min (-?[\d.]+)\s+max (-?[\d.]+)", r.stdout)
+        self.assertIsNotNone(m, r.stdout)
+        self.assertAlmostEqual(float(m.group(1)), sum(final) / 3, places=3)
+        self.assertIn("Pendulum-v1", r.stdout)
+
+    def test_eval_rejects_mismatched_env(self):
+        r = harness.ddpg("eval", "--policy", os.path.join(self.run_a, "actor.pt"), "--env", "MountainCarContinuous-v0")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("takes 3 observation values but MountainCarContinuous-v0 gives 2", r.stderr)
+
+    def test_export_from_saved_networks_reproduces_actor(self):
+        out = os.path.join(harness.ARGS.tmp, "exported.pt")
+        harness.ddpg("export", "--run", self.run_a, "--out", out, check=True)
+        a = harness.ddpg("eval", "--policy", out, "--episodes", "2", check=True).stdout
+        b = harness.ddpg("eval", "--policy", os.path.join(self.run_a, "actor.pt"), "--episodes", "2", check=True).stdout
+        self.assertEqual(a.splitlines()[1:], b.splitlines()[1:])
+
+    def test_mountain_car_gauss_smoke(self):
+        run = harness.tmp("mc")
+        harness.ddpg("train", "--config", os.path.join(harness.ARGS.source, "configs/mountaincar_gauss.toml"),
+                     "--set", "episodes=1", "--set", "test_episodes=1", "--set", "warmup_episodes=1", "--out", run,
+                     check=True)
+        ep = read_csv(os.path.join(run, "episodes.csv"))
+        self.assertEqual(len(ep), 1)
+        self.assertLessEqual(int(ep[0]["length"]), 999)
+
+
+class Presets(unittest.TestCase):
+    def print_config(self, *args):
+        return harness.ddpg("train", *args, "--print-config", check=True).stdout
+
+    def test_shipped_preset_files_equal_the_built_in_presets(self):
+        for name in ["report", "paper"]:
+            path = os.path.join(harness.ARGS.source, "configs", name + ".toml")
+            self.assertEqual(self.print_config("--config", path), self.print_config("--preset", name), name)
+
+    def test_the_reports_four_runs(self):
+        expect = {"pendulum_ou": ("Pendulum-v1", "ou", 300), "pendulum_gauss": ("Pendulum-v1", "gauss", 300),
+                  "mountaincar_ou": ("MountainCarContinuous-v0", "ou", 300),
+                  "mountaincar_gauss": ("MountainCarContinuous-v0", "gauss", 100)}
+        report = self.print_config("--preset", "report")
+        for name, (env, noise, episodes) in expect.items():
+            text = self.print_config("--config", os.path.join(harness.ARGS.source, "configs", name + ".toml"))
+            self.assertIn(f'env = "{env}"\n', text)
+            self.assertIn(f'noise = "{noise}"\n', text)
+            self.assertIn(f"episodes = {episodes}\n", text)
+            # Everything else is the report preset.
+            differ = [l for l in text.splitlines() if l not in report.splitlines()]
+            self.assertTrue(all(l.split(" = ")[0] in ("env", "noise", "episodes") for l in differ), differ)
+
+    def test_overrides_apply_after_the_file(self):
+        text = self.print_config("--config", os.path.join(harness.ARGS.source, "configs/pendulum_ou.toml"),
+                                 "--set", "gamma=0.99", "--seed", "3", "--device", "auto")
+        self.assertIn("gamma = 0.99\n", text)
+        self.assertIn("seed = 3\n", text)
+        self.assertIn('device = "auto"\n', text)
+
+    def test_help_config_documents_every_key(self):
+        table = harness.ddpg("train", "--help-config", check=True).stdout
+        for line in self.print_config("--preset", "report").splitlines():
+            key = line.split(" = ")[0]
+            self.assertIn(f"| `{key}` |", table)
+
+
+if __name__ == "__main__":
+    harness.main()
