@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include <fmt/format.h>
+#include <torch/cuda.h>
 #include <torch/torch.h>
 
 #include "ddpg/build_info.h"
@@ -16,16 +17,23 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+void synchronize(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
 // Runs fn in rounds until `seconds` have passed; returns seconds per call.
+// Device work is waited for before each clock read.
 template <typename Fn>
-double time_per_call(double seconds, Fn&& fn) {
+double time_per_call(double seconds, Fn&& fn, const torch::Device& device = torch::kCPU) {
   for (int i = 0; i < 20; ++i) fn();  // warm up
+  synchronize(device);
   long long calls = 0;
   const auto t0 = Clock::now();
   double elapsed = 0;
   long long round = 10;
   while (elapsed < seconds) {
     for (long long i = 0; i < round; ++i) fn();
+    synchronize(device);
     calls += round;
     round *= 2;
     elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -37,6 +45,7 @@ double time_per_call(double seconds, Fn&& fn) {
 
 std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
   configure_runtime(o.threads);
+  const torch::Device device = resolve_device(o.device);
   std::vector<BenchRow> rows;
 
   for (const auto& id : registered_env_ids()) {
@@ -59,8 +68,8 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
   torch::manual_seed(0);
   for (int batch : {64, 256}) {
     c.batch_size = batch;
-    DDPG agent(c, 3, 1, torch::kCPU);
-    ReplayBuffer replay(c.buffer_size, 3, 1);
+    DDPG agent(c, 3, 1, device);
+    ReplayBuffer replay(c.buffer_size, 3, 1, device);
     Rng rng(1);
     std::vector<float> s(3), a(1);
     for (int i = 0; i < c.buffer_size; ++i) {
@@ -70,14 +79,15 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     }
     // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
     for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
-    const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); });
-    rows.push_back({fmt::format("update, batch {}", batch), t * 1e3, "ms", "sample + critic + actor + soft updates"});
+    const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
+    rows.push_back({fmt::format("update, batch {}", batch), t * 1e3, "ms",
+                    "sample + critic + actor + soft updates on " + device.str()});
     if (batch == 256) {
-      const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); });
+      const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
       rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + index_select"});
       std::vector<float> mu(1);
-      const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); });
-      rows.push_back({"actor forward, 1 observation", ta * 1e6, "us", "DDPG::act (LibTorch eager)"});
+      const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
+      rows.push_back({"actor forward, 1 observation", ta * 1e6, "us", "DDPG::act (LibTorch eager) on " + device.str()});
     }
   }
 
@@ -86,6 +96,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     e.episodes = o.end_to_end_episodes;
     e.test_episodes = 0;
     e.threads = o.threads;
+    e.device = o.device;
     const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
     std::filesystem::remove_all(dir);
     TrainOptions quiet;
@@ -93,7 +104,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     const TrainResult r = train(e, dir.string(), quiet);
     std::filesystem::remove_all(dir);
     rows.push_back({"train Pendulum-v1, report preset", r.steps_per_second, "steps/s",
-                    fmt::format("{} episodes after warm-up, 1 update per step", e.episodes)});
+                    fmt::format("{} episodes after warm-up, 1 update per step, on {}", e.episodes, device.str())});
   }
   return rows;
 }

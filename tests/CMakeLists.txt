@@ -38,9 +38,10 @@ gtest_discover_tests(ddpg_tests DISCOVERY_TIMEOUT 120
 
 # End-to-end tests of the `ddpg` program (bad input, replay parity, training
 # smoke and determinism, eval, Python interop).
+# Debian's /usr/bin/python3 has python3-torch; elsewhere pass -DDDPG_PYTHON=...
 find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT DDPG_PYTHON)
-  find_program(DDPG_PYTHON NAMES python3)
+  find_program(DDPG_PYTHON NAMES python3 REQUIRED)
 endif()
 foreach(script cli_test env_parity_test train_test policy_python_test)
   add_test(NAME ${script}
@@ -49,3 +50,11 @@ foreach(script cli_test env_parity_test train_test policy_python_test)
             --source ${PROJECT_SOURCE_DIR} --tests-binary $<TARGET_FILE:ddpg_tests>)
 endforeach()
 set_tests_properties(train_test policy_python_test PROPERTIES TIMEOUT 600)
+
+# Install the package into a scratch prefix and build examples/controller
+# against it with find_package(ddpg): proves the installed package works.
+add_test(NAME installed_package_example
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -DWORK_DIR=${CMAKE_BINARY_DIR}/test-tmp/installed -DDDPG=$<TARGET_FILE:ddpg_cli>
+          -DTORCH_PREFIX=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/installed_package_test.cmake)
+set_tests_properties(installed_package_example PROPERTIES TIMEOUT 900)

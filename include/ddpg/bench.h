@@ -14,6 +14,7 @@ struct BenchRow {
 
 struct BenchOptions {
   int threads = 1;
+  std::string device = "cpu";  // where the update, acting and end-to-end runs go
   double seconds = 2.0;  // target time per measurement
   bool end_to_end = true;
   int end_to_end_episodes = 10;

@@ -93,15 +93,16 @@ int run_bench(const BenchArgs& args) {
   const auto rows = run_benchmarks(o);
   const BuildInfo b = build_info();
   if (args.json) {
-    std::string s = fmt::format("{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"threads\": {},\n  \"results\": [\n",
-                                b.torch_version, b.blas_at_runtime, o.threads);
+    std::string s = fmt::format("{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"threads\": {},\n  \"device\": \"{}\",\n  \"results\": [\n",
+                                b.torch_version, b.blas_at_runtime, o.threads, o.device);
     for (std::size_t i = 0; i < rows.size(); ++i)
       s += fmt::format("    {{\"name\": \"{}\", \"value\": {}, \"unit\": \"{}\"}}{}\n", rows[i].name, rows[i].value,
                        rows[i].unit, i + 1 < rows.size() ? "," : "");
     std::cout << s << "  ]\n}\n";
     return 0;
   }
-  std::cout << fmt::format("LibTorch {}, BLAS: {}, threads: {}\n\n", b.torch_version, b.blas_at_runtime, o.threads);
+  std::cout << fmt::format("LibTorch {}, BLAS: {}, threads: {}, device: {}\n\n", b.torch_version, b.blas_at_runtime,
+                           o.threads, o.device);
   std::cout << fmt::format("| {:<36} | {:>12} | {:<8} | {} |\n|{:-<38}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
                            "unit", "note", "", "", "", "");
   for (const auto& r : rows)
@@ -128,6 +129,7 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   bench->add_option("--seconds", b->options.seconds, "target seconds per measurement")->check(CLI::PositiveNumber);
   bench->add_option("--episodes", b->options.end_to_end_episodes, "training episodes of the end-to-end run")
       ->check(CLI::PositiveNumber);
+  bench->add_option("--device", b->options.device, "cpu, cuda, cuda:N or auto (update, acting, training)");
   bench->add_flag("--json", b->json, "machine-readable output");
   bench->add_flag("--quick", b->quick, "short measurements (a smoke test)");
   return {{train, [args] { return run_train(*args); }}, {bench, [b] { return run_bench(*b); }}};
