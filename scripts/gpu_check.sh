@@ -13,7 +13,7 @@ export TORCH_CUDA_ARCH_LIST="9.0"
 prefix=$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')
 time cmake -S . -B build-cuda -G Ninja -DCMAKE_PREFIX_PATH="$prefix" -DDDPG_PYTHON="$(command -v python3)" \
   2>&1 | grep -E "ddpg:|Error|error|Warning" || true
-time cmake --build build-cuda -j 16 2>&1 | grep -E "error|FAILED" | head -40
+time cmake --build build-cuda -j 16 -- -k 0 2>&1 | grep -E "error|FAILED" | head -40
 build-cuda/ddpg --version
 (cd build-cuda && ctest --output-on-failure -j 8 2>&1 | tail -25)
 for dev in cuda cpu; do

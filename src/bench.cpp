@@ -1,5 +1,7 @@
 #include "ddpg/bench.h"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <filesystem>
 
