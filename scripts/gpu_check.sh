@@ -17,7 +17,8 @@ time cmake --build build-cuda -j 16 -- -k 0 2>&1 | grep -E "error|FAILED" | head
 build-cuda/ddpg --version
 (cd build-cuda && ctest --output-on-failure -j 8 2>&1 | tail -25)
 for dev in cuda cpu; do
-  build-cuda/ddpg train --device $dev --set episodes=10 --seed 1 --out "$OUT/pendulum_$dev" | tail -2
+  build-cuda/ddpg train --device $dev --set episodes=10 --seed 1 --out "/tmp/pendulum_$dev" | tail -2
+  build-cuda/ddpg eval --device $dev --policy "/tmp/pendulum_$dev/actor.pt" --episodes 3 | tail -4
 done
 for dev in cpu cuda; do
   build-cuda/ddpg bench --device $dev --seconds 1 --episodes 3 | tee "$OUT/bench_$dev.md"

@@ -56,5 +56,5 @@ set_tests_properties(train_test policy_python_test PROPERTIES TIMEOUT 600)
 add_test(NAME installed_package_example
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
           -DWORK_DIR=${CMAKE_BINARY_DIR}/test-tmp/installed -DDDPG=$<TARGET_FILE:ddpg_cli>
-          -DTORCH_PREFIX=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/installed_package_test.cmake)
+          -DTORCH_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/installed_package_test.cmake)
 set_tests_properties(installed_package_example PROPERTIES TIMEOUT 900)

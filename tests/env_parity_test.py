@@ -2,10 +2,15 @@
 
 The oracle below restates gymnasium/envs/classic_control/pendulum.py and
 continuous_mountain_car.py (Gymnasium 1.x; gym 0.21 has the same dynamics)
-statement by statement with numpy scalars, so numpy 1.x's promotion rules
-(float32 state combined with Python floats computes in float64) apply as they
-do in Gymnasium. Random states (also outside the usual ranges) and random
-actions (also out of bounds) must match within 1e-6 with identical flags.
+statement by statement with numpy scalars. The target is gym 0.21 under
+numpy 1.x (what the report ran, and what ../shared/docs/environments.md
+specifies): there a float32 state combined with Python floats computes in
+float64. NumPy 2 (NEP 50) computes such expressions in float32, so Gymnasium
+under NumPy 2 drifts from gym 0.21 by a few 1e-6 over 999 MountainCar steps
+(seen: 3.5e-6); the oracle therefore widens the float32 state explicitly,
+which is exactly what numpy 1.x does implicitly. Random states (also outside
+the usual ranges) and random actions (also out of bounds) must match within
+1e-6 with identical flags.
 """
 import math
 import os
@@ -53,8 +58,8 @@ class MountainCarOracle:
         self.t = 0
 
     def step(self, action):
-        position = self.state[0]
-        velocity = self.state[1]
+        position = np.float64(self.state[0])  # numpy 1.x's promotion, made explicit
+        velocity = np.float64(self.state[1])
         force = min(max(action[0], self.min_action), self.max_action)
         velocity += force * self.power - 0.0025 * math.cos(3 * position)
         if velocity > self.max_speed:
