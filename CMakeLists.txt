@@ -54,7 +54,8 @@ add_library(ddpg_core SHARED
   src/trainer.cpp
   src/policy.cpp
   src/run_files.cpp
-  src/bench.cpp)
+  src/bench.cpp
+  src/checkpoint.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>

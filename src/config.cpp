@@ -40,6 +40,8 @@ const std::vector<Field>& fields() {
       {"warmup_episodes", &Config::warmup_episodes, "episodes of uniform random actions, stored, no updates", "report main.py --warm-episode 2"},
       {"test_episodes", &Config::test_episodes, "noise-free test episodes at each evaluation", "report main.py --test-episode 10"},
       {"test_every", &Config::test_every, "evaluate every K training episodes (0: only at the end)", "ours"},
+      {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
+      {"keep_checkpoints", &Config::keep_checkpoints, "how many recent checkpoints to keep", "ours"},
       {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1 or 2)", "report: 1; paper: 2"},
@@ -268,6 +270,8 @@ void validate(const Config& c, const std::string& source) {
   if (c.warmup_episodes < 0) fail("warmup_episodes", "must be >= 0");
   if (c.test_episodes < 0) fail("test_episodes", "must be >= 0");
   if (c.test_every < 0) fail("test_every", "must be >= 0");
+  if (c.checkpoint_every < 0) fail("checkpoint_every", "must be >= 0");
+  if (c.keep_checkpoints < 1) fail("keep_checkpoints", "must be >= 1");
   for (auto [key, hidden] : {std::pair{"actor_hidden", &c.actor_hidden}, std::pair{"critic_hidden", &c.critic_hidden}}) {
     if (hidden->size() != 2) fail(key, "must list exactly 2 hidden sizes, e.g. [256, 64]");
     for (auto h : *hidden)
@@ -293,6 +297,18 @@ void validate(const Config& c, const std::string& source) {
   if (!(c.eps_start >= 0 && std::isfinite(c.eps_start))) fail("eps_start", "must be >= 0");
   if (!(c.eps_decay > 0 && c.eps_decay <= 1)) fail("eps_decay", "must be in (0, 1]");
   if (!(c.eps_min >= 0 && std::isfinite(c.eps_min))) fail("eps_min", "must be >= 0");
+}
+
+std::vector<std::string> differing_keys(const Config& a, const Config& b) {
+  std::vector<std::string> keys;
+  for (const auto& f : fields())
+    if (value_text(a, f.member) != value_text(b, f.member)) keys.push_back(f.key);
+  return keys;
+}
+
+bool resume_may_change(const std::string& key) {
+  return key == "episodes" || key == "checkpoint_every" || key == "keep_checkpoints" || key == "device" ||
+         key == "threads";
 }
 
 std::string to_toml(const Config& c) {

@@ -109,6 +109,22 @@ UpdateStats DDPG::take_update_stats() {
   return s;
 }
 
+torch::Tensor DDPG::update_stats_state() const {
+  return torch::stack({critic_loss_sum_.to(torch::kCPU, torch::kFloat64), actor_loss_sum_.to(torch::kCPU, torch::kFloat64),
+                       q_sum_.to(torch::kCPU, torch::kFloat64),
+                       torch::tensor(static_cast<double>(updates_since_stats_), torch::kFloat64)});
+}
+
+void DDPG::set_update_stats_state(const torch::Tensor& state) {
+  TORCH_CHECK(state.numel() == 4, "update stats state must have 4 values");
+  const auto s = state.to(torch::kCPU, torch::kFloat64);
+  torch::NoGradGuard no_grad;
+  critic_loss_sum_.fill_(s[0].item<double>());  // exact: the sums are float32 values
+  actor_loss_sum_.fill_(s[1].item<double>());
+  q_sum_.fill_(s[2].item<double>());
+  updates_since_stats_ = static_cast<std::int64_t>(s[3].item<double>());
+}
+
 void DDPG::save(const std::string& path) const {
   torch::serialize::OutputArchive archive;
   const std::pair<const char*, const torch::nn::Module*> nets[] = {

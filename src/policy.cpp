@@ -70,6 +70,21 @@ def forward(self, obs):
   return s;
 }
 
+// FNV-1a 64 over the float32 bytes of the parameters, in order.
+template <typename Tensors>
+std::string parameters_checksum(const Tensors& tensors) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (const torch::Tensor& t : tensors) {
+    const auto c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+    const auto* p = static_cast<const unsigned char*>(c.data_ptr());
+    for (std::size_t i = 0; i < static_cast<std::size_t>(c.numel()) * sizeof(float); ++i) {
+      h ^= p[i];
+      h *= 0x100000001b3ULL;
+    }
+  }
+  return fmt::format("{:016x}", h);
+}
+
 }  // namespace
 
 std::string PolicyMetadata::to_json() const {
@@ -89,6 +104,7 @@ std::string PolicyMetadata::to_json() const {
   j["training_episodes"] = training_episodes;
   j["final_test_return"] = final_test_return;
   j["torch_version"] = torch_version;
+  j["parameters_fnv1a64"] = parameters_fnv1a64;
   return j.dump(2);
 }
 
@@ -114,6 +130,7 @@ PolicyMetadata PolicyMetadata::from_json(const std::string& text, const std::str
     m.training_episodes = j.at("training_episodes").get<int>();
     m.final_test_return = j.at("final_test_return").get<double>();
     m.torch_version = j.at("torch_version").get<std::string>();
+    m.parameters_fnv1a64 = j.at("parameters_fnv1a64").get<std::string>();
     return m;
   } catch (const nlohmann::json::exception& e) {
     throw Error(source + ": invalid policy metadata: " + e.what());
@@ -128,7 +145,9 @@ void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& 
   policy.register_module("linear2", linear_module(actor->linear2, cu));
   policy.register_module("linear3", linear_module(actor->linear3, cu));
   policy.define(policy_source(actions));
-  torch::jit::ExtraFilesMap extra{{"metadata.json", metadata.to_json()}};
+  PolicyMetadata meta = metadata;
+  meta.parameters_fnv1a64 = parameters_checksum(actor->parameters());
+  torch::jit::ExtraFilesMap extra{{"metadata.json", meta.to_json()}};
   try {
     policy.save(path, extra);
   } catch (const c10::Error& e) {
@@ -156,7 +175,12 @@ Policy Policy::load(const std::string& path, torch::Device device) {
   }
   if (extra["metadata.json"].empty()) throw Error("'" + path + "' has no metadata.json: not a ddpg policy");
   module.eval();
-  return Policy(std::move(module), PolicyMetadata::from_json(extra["metadata.json"], path), device);
+  PolicyMetadata metadata = PolicyMetadata::from_json(extra["metadata.json"], path);
+  std::vector<torch::Tensor> parameters;
+  for (const auto& p : module.parameters(/*recurse=*/true)) parameters.push_back(p);
+  if (parameters_checksum(parameters) != metadata.parameters_fnv1a64)
+    throw Error("'" + path + "' is corrupt: its weights do not match the checksum in its metadata");
+  return Policy(std::move(module), std::move(metadata), device);
 }
 
 torch::Tensor Policy::forward(const torch::Tensor& observations) {

@@ -48,6 +48,13 @@ void ReplayBuffer::add(const float* state, const float* action, double reward,
   if (size_ < capacity_) ++size_;
 }
 
+void ReplayBuffer::restore(std::int64_t size, std::int64_t position) {
+  if (size < 0 || size > capacity_ || position < 0 || position >= capacity_ || (size < capacity_ && position != size))
+    throw std::invalid_argument("replay buffer state out of range");
+  size_ = size;
+  position_ = position;
+}
+
 const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
   if (batch_size > size_)
     throw std::invalid_argument("cannot sample " + std::to_string(batch_size) + " transitions from " +

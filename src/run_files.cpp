@@ -38,6 +38,21 @@ CsvWriter& CsvWriter::operator=(CsvWriter&& other) noexcept {
   return *this;
 }
 
+CsvWriter CsvWriter::reopen(const std::string& path, long offset) {
+  CsvWriter w;
+  w.path_ = path;
+  std::error_code ec;
+  if (!fs::exists(path, ec) || static_cast<long>(fs::file_size(path, ec)) < offset)
+    throw Error("cannot resume: '" + path + "' is missing or shorter than at the checkpoint");
+  fs::resize_file(path, static_cast<std::uintmax_t>(offset), ec);
+  if (ec) throw Error("cannot truncate '" + path + "': " + ec.message());
+  w.file_ = std::fopen(path.c_str(), "a");
+  if (!w.file_) throw Error("cannot write '" + path + "': " + std::strerror(errno));
+  return w;
+}
+
+long CsvWriter::offset() const { return file_ ? std::ftell(file_) : 0; }
+
 void CsvWriter::row(const std::vector<std::string>& cells) {
   std::string line;
   for (std::size_t i = 0; i < cells.size(); ++i) line += (i ? "," : "") + cells[i];

@@ -43,13 +43,13 @@ find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT DDPG_PYTHON)
   find_program(DDPG_PYTHON NAMES python3 REQUIRED)
 endif()
-foreach(script cli_test env_parity_test train_test policy_python_test)
+foreach(script cli_test env_parity_test train_test policy_python_test resume_test)
   add_test(NAME ${script}
     COMMAND ${DDPG_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/${script}.py
             --ddpg $<TARGET_FILE:ddpg_cli> --tmp ${CMAKE_BINARY_DIR}/test-tmp/${script}
             --source ${PROJECT_SOURCE_DIR} --tests-binary $<TARGET_FILE:ddpg_tests>)
 endforeach()
-set_tests_properties(train_test policy_python_test PROPERTIES TIMEOUT 600)
+set_tests_properties(train_test policy_python_test resume_test PROPERTIES TIMEOUT 600)
 
 # Install the package into a scratch prefix and build examples/controller
 # against it with find_package(ddpg): proves the installed package works.

@@ -24,6 +24,8 @@ struct Config {
   int warmup_episodes = 2;
   int test_episodes = 10;
   int test_every = 10;
+  int checkpoint_every = 10;  // episodes; 0 = only at the end
+  int keep_checkpoints = 2;
 
   // Networks
   std::vector<std::int64_t> actor_hidden = {256, 64};
@@ -77,6 +79,11 @@ void apply_override(Config& config, const std::string& assignment);
 
 // Checks ranges and names; throws UsageError naming the key and `source`.
 void validate(const Config& config, const std::string& source);
+
+// Keys whose values differ between a and b, in table order.
+std::vector<std::string> differing_keys(const Config& a, const Config& b);
+// Keys a resumed run may change: budgets, checkpointing, device, threads.
+bool resume_may_change(const std::string& key);
 
 // The whole config as TOML, every key, loadable by apply_toml.
 std::string to_toml(const Config& config);

@@ -38,6 +38,9 @@ class DDPG {
   // step against the just-updated critic, soft update of both targets.
   void update(const Batch& batch);
   UpdateStats take_update_stats();
+  // The running sums behind take_update_stats(), for checkpoints: float64 [critic, actor, q, count].
+  torch::Tensor update_stats_state() const;
+  void set_update_stats_state(const torch::Tensor& state);
 
   // All four networks in one file; load() restores them into this agent.
   void save(const std::string& path) const;

@@ -34,6 +34,7 @@ struct PolicyMetadata {
   int training_episodes = 0;
   double final_test_return = 0;
   std::string torch_version;  // of the exporting build
+  std::string parameters_fnv1a64;  // checksum of the weights' bytes: catches a corrupted file
 
   std::string to_json() const;
   static PolicyMetadata from_json(const std::string& text, const std::string& source);

@@ -37,6 +37,8 @@ class ReplayBuffer {
   std::int64_t size() const { return size_; }
   std::int64_t capacity() const { return capacity_; }
   std::int64_t position() const { return position_; }  // next slot to write
+  // After the storage tensors were filled from a checkpoint.
+  void restore(std::int64_t size, std::int64_t position);
 
   // Storage, [capacity, dim] each; rows [0, size()) are valid.
   torch::Tensor states, actions, rewards, next_states, terminals;

@@ -18,8 +18,14 @@ class CsvWriter {
   CsvWriter(CsvWriter&& other) noexcept;
   CsvWriter& operator=(CsvWriter&& other) noexcept;
 
+  // Reopens an existing CSV for appending after dropping everything past byte
+  // `offset` (the rows written after a checkpoint).
+  static CsvWriter reopen(const std::string& path, long offset);
+
   void row(const std::vector<std::string>& cells);
   const std::string& path() const { return path_; }
+  // Bytes written so far (every row is flushed).
+  long offset() const;
 
  private:
   std::string path_;

@@ -7,6 +7,8 @@
 //   agent.pt      all four networks
 //   actor.pt      the TorchScript policy (see policy.h)
 //   summary.json  final test statistics, steps, wall time
+//   checkpoints/  everything needed to continue exactly (see checkpoint.h)
+#include <atomic>
 #include <functional>
 #include <string>
 
@@ -26,6 +28,8 @@ struct TrainResult {
   double final_test_std = 0;
   double wall_seconds = 0;
   double steps_per_second = 0;  // training phase only
+  int stopped_by_signal = 0;    // SIGINT/SIGTERM stopped it after a checkpoint
+  bool already_complete = false;  // resume found nothing left to do
 };
 
 struct TrainOptions {
@@ -33,9 +37,20 @@ struct TrainOptions {
   // `log_every` episodes (0 silences it).
   bool interactive = false;
   int log_every = 10;
+  // Set (by a signal handler) to a signal number: finish the current step,
+  // write a checkpoint, close the files and return.
+  const std::atomic<int>* stop_signal = nullptr;
 };
 
+// A new run into an empty or missing directory.
 TrainResult train(const Config& config, const std::string& run_dir, const TrainOptions& options);
+
+// Continues a run from its newest valid checkpoint. `config` is the run's own
+// (its config.toml) with at most the keys resume_may_change() allows changed;
+// anything else is a UsageError naming the key. On CPU the result is bit for
+// bit the run that was never interrupted.
+TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options);
+Config load_run_config(const std::string& run_dir);
 
 struct EpisodeResult {
   double total_reward = 0;

@@ -1,6 +1,8 @@
 // ddpg train: one training run into a run directory.
 #include <unistd.h>
 
+#include <atomic>
+#include <csignal>
 #include <ctime>
 #include <iostream>
 
@@ -17,7 +19,26 @@
 namespace ddpg::cli {
 namespace {
 
+// SIGINT/SIGTERM: the first asks the trainer to checkpoint and stop after the
+// current step; a second one stops at once.
+std::atomic<int> stop_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs a lock-free atomic");
+
+extern "C" void on_stop_signal(int sig) {
+  if (stop_signal.load() != 0) _exit(128 + sig);
+  stop_signal.store(sig);
+}
+
+void install_stop_handlers() {
+  struct sigaction action {};
+  action.sa_handler = on_stop_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
 struct TrainArgs {
+  std::string resume_dir;
   std::string config_path;
   std::string preset_name;
   std::vector<std::string> overrides;
@@ -41,8 +62,15 @@ int run_train(const TrainArgs& args) {
               << config_reference();
     return 0;
   }
-  Config config = args.preset_name.empty() ? report_preset() : preset(args.preset_name);
-  std::string source = args.preset_name.empty() ? "defaults" : "preset " + args.preset_name;
+  if (!args.resume_dir.empty() && (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty()))
+    throw UsageError("--resume takes the run's own config: use --set for the keys that may change, not "
+                     "--config, --preset or --out");
+  Config config = !args.resume_dir.empty() ? load_run_config(args.resume_dir)
+                  : args.preset_name.empty() ? report_preset()
+                                             : preset(args.preset_name);
+  std::string source = !args.resume_dir.empty() ? args.resume_dir + "/config.toml"
+                       : args.preset_name.empty() ? "defaults"
+                                                  : "preset " + args.preset_name;
   if (!args.config_path.empty()) {
     // The file's keys apply on top of --preset (a `preset` key in the file resets to that preset first).
     std::string text;
@@ -63,14 +91,32 @@ int run_train(const TrainArgs& args) {
     return 0;
   }
 
-  const std::string run_dir = args.out.empty() ? default_run_dir(config) : args.out;
-  std::cout << fmt::format("ddpg train: {} / {} noise / seed {} / {} episodes (+{} warm-up) on {} -> {}\n",
-                           config.env, config.noise, config.seed, config.episodes, config.warmup_episodes,
-                           config.device, run_dir)
-            << std::flush;
   TrainOptions options;
   options.interactive = isatty(STDOUT_FILENO);
-  const TrainResult r = train(config, run_dir, options);
+  options.stop_signal = &stop_signal;
+  install_stop_handlers();
+  TrainResult r;
+  if (!args.resume_dir.empty()) {
+    std::cout << fmt::format("ddpg train: resuming {} ({} episodes)\n", args.resume_dir, config.episodes) << std::flush;
+    r = resume(args.resume_dir, config, options);
+    if (r.already_complete) {
+      std::cout << "nothing to do: the run has completed its " << config.episodes << " episodes\n";
+      return 0;
+    }
+  } else {
+    const std::string run_dir = args.out.empty() ? default_run_dir(config) : args.out;
+    std::cout << fmt::format("ddpg train: {} / {} noise / seed {} / {} episodes (+{} warm-up) on {} -> {}\n",
+                             config.env, config.noise, config.seed, config.episodes, config.warmup_episodes,
+                             config.device, run_dir)
+              << std::flush;
+    r = train(config, run_dir, options);
+  }
+  if (r.stopped_by_signal) {
+    std::cout << fmt::format("\nstopped by {} after {} env steps; checkpoint written. Continue with: ddpg train "
+                             "--resume {}\n",
+                             r.stopped_by_signal == SIGINT ? "SIGINT" : "SIGTERM", r.total_steps, r.run_dir);
+    return 128 + r.stopped_by_signal;
+  }
   std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); final test return "
                            "{:.2f} +- {:.2f} over {} episodes\nrun directory: {}\n",
                            r.total_steps, r.wall_seconds, r.steps_per_second, r.final_test_mean, r.final_test_std,
@@ -116,6 +162,7 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   auto* train = app.add_subcommand("train", "train a DDPG agent (Algorithm 1) and write a run directory");
   auto args = std::make_shared<TrainArgs>();
   train->add_option("--config", args->config_path, "TOML config file (configs/*.toml)");
+  train->add_option("--resume", args->resume_dir, "continue the run in this directory from its latest checkpoint");
   train->add_option("--preset", args->preset_name, "base preset: report (default) or paper");
   train->add_option("--set", args->overrides, "override a key: --set gamma=0.99 (repeatable)");
   train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(CLI::NonNegativeNumber);

@@ -1,0 +1,143 @@
+"""Checkpoints and exact resume: SIGKILL at an arbitrary moment then --resume
+gives the same bytes as a run never interrupted; SIGTERM/SIGINT checkpoint
+and exit 143/130; corrupt checkpoints are reported; config changes refused."""
+import filecmp
+import os
+import random
+import signal
+import subprocess
+import time
+import unittest
+
+import harness
+
+RUN = ["--set", "episodes=6", "--set", "checkpoint_every=2", "--set", "test_every=2", "--set", "test_episodes=2",
+       "--seed", "11"]
+
+
+def rows_without_wall(path):
+    with open(path) as f:
+        return [",".join(line.rstrip("\n").split(",")[:9]) for line in f]
+
+
+def start(out):
+    return subprocess.Popen([harness.ARGS.ddpg, "train", *RUN, "--out", out], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def wait_for(path, proc, timeout=120):
+    t0 = time.time()
+    while not os.path.exists(path):
+        if proc.poll() is not None:
+            raise AssertionError(f"training ended ({proc.returncode}) before {path} appeared")
+        if time.time() - t0 > timeout:
+            raise AssertionError(f"timed out waiting for {path}")
+        time.sleep(0.02)
+
+
+class Resume(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.reference = harness.tmp("reference")
+        harness.ddpg("train", *RUN, "--out", cls.reference, check=True)
+
+    def assert_same_as_reference(self, run):
+        self.assertEqual(rows_without_wall(os.path.join(run, "episodes.csv")),
+                         rows_without_wall(os.path.join(self.reference, "episodes.csv")))
+        for name in ["eval.csv", "agent.pt", "actor.pt"]:
+            self.assertTrue(filecmp.cmp(os.path.join(run, name), os.path.join(self.reference, name), shallow=False),
+                            f"{name} differs from the uninterrupted run")
+
+    def test_sigkill_at_an_arbitrary_moment_then_resume_is_bit_identical(self):
+        rng = random.Random(5)
+        for trial in range(2):
+            run = harness.tmp(f"killed{trial}")
+            proc = start(run)
+            # After the first checkpoint (episode 2 = 200*4 steps incl. warm-up), kill at a random later moment.
+            wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
+            time.sleep(rng.uniform(0.0, 1.2))
+            proc.kill()
+            proc.wait()
+            self.assertEqual(proc.returncode, -signal.SIGKILL, "the run finished before the kill")
+            r = harness.ddpg("train", "--resume", run, check=True)
+            self.assertIn("from ", r.stdout)
+            self.assert_same_as_reference(run)
+
+    def test_sigterm_and_sigint_checkpoint_then_exit(self):
+        for sig, code in [(signal.SIGTERM, 143), (signal.SIGINT, 130)]:
+            run = harness.tmp(f"stopped{code}")
+            proc = start(run)
+            wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
+            time.sleep(0.3)  # mid-episode: the checkpoint holds the env's state and the partial episode
+            proc.send_signal(sig)
+            proc.wait(timeout=60)
+            self.assertEqual(proc.returncode, code)
+            manifests = sorted(f for f in os.listdir(os.path.join(run, "checkpoints")) if f.endswith(".json"))
+            self.assertGreater(manifests[-1], "checkpoint-000000000800.pt.json")
+            harness.ddpg("train", "--resume", run, check=True)
+            self.assert_same_as_reference(run)
+
+    def test_completed_run_and_longer_budget(self):
+        run = harness.tmp("complete")
+        harness.ddpg("train", *RUN, "--out", run, check=True)
+        r = harness.ddpg("train", "--resume", run, check=True)
+        self.assertIn("nothing to do", r.stdout)
+        harness.ddpg("train", "--resume", run, "--set", "episodes=7", check=True)
+        with open(os.path.join(run, "episodes.csv")) as f:
+            self.assertEqual(len(f.readlines()), 1 + 7)
+
+    def test_resume_refuses_a_different_config(self):
+        run = harness.tmp("refuse")
+        harness.ddpg("train", *RUN, "--out", run, check=True)
+        r = harness.ddpg("train", "--resume", run, "--set", "gamma=0.9")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("different 'gamma'", r.stderr)
+        r = harness.ddpg("train", "--resume", run, "--seed", "12")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("'seed'", r.stderr)
+        r = harness.ddpg("train", "--resume", harness.ARGS.tmp)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("not a run directory", r.stderr)
+
+    def test_corrupt_checkpoints_are_detected(self):
+        run = harness.tmp("corrupt")
+        harness.ddpg("train", *RUN, "--set", "episodes=4", "--out", run, check=True)
+        ckpt = os.path.join(run, "checkpoints")
+        newest = sorted(f for f in os.listdir(ckpt) if f.endswith(".pt"))[-1]
+        # Flip a byte of the newest: reported, and the previous checkpoint is used instead.
+        with open(os.path.join(ckpt, newest), "r+b") as f:
+            f.seek(os.path.getsize(os.path.join(ckpt, newest)) // 2)
+            b = f.read(1)
+            f.seek(-1, 1)
+            f.write(bytes([b[0] ^ 0xFF]))
+        r = harness.ddpg("train", "--resume", run, "--set", "episodes=5")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("checksum mismatch", r.stderr)
+        # Truncate every checkpoint: a clear error, exit 1.
+        for f in os.listdir(ckpt):
+            if f.endswith(".pt"):
+                os.truncate(os.path.join(ckpt, f), 100)
+        r = harness.ddpg("train", "--resume", run, "--set", "episodes=6")
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("truncated or corrupt", r.stderr)
+        self.assertIn("no valid checkpoint", r.stderr)
+
+    def test_non_finite_numbers_stop_the_run(self):
+        run = harness.tmp("nan")
+        r = harness.ddpg("train", "--set", "critic_lr=1e30", "--set", "episodes=3", "--out", run)
+        self.assertEqual(r.returncode, 1)
+        self.assertRegex(r.stderr, r"training stopped: .* became -?(nan|inf) in training episode \d+ at env step \d+")
+
+    def test_corrupt_actor_file(self):
+        actor = os.path.join(self.reference, "actor.pt")
+        data = bytearray(open(actor, "rb").read())
+        data[len(data) // 2] ^= 0x55
+        bad = os.path.join(harness.ARGS.tmp, "flipped.pt")
+        open(bad, "wb").write(bytes(data))
+        r = harness.ddpg("eval", "--policy", bad)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("corrupt", r.stderr)
+
+
+if __name__ == "__main__":
+    harness.main()
