@@ -55,7 +55,9 @@ void soft_update(torch::nn::Module& target, const torch::nn::Module& source, dou
   auto t = target.parameters();
   const auto s = source.parameters();
   TORCH_CHECK(t.size() == s.size(), "soft_update: networks differ in shape");
-  for (std::size_t i = 0; i < t.size(); ++i) t[i].mul_(1.0 - tau).add_(s[i], tau);
+  // Two multi-tensor ops instead of two per tensor; the same arithmetic per element.
+  at::_foreach_mul_(t, 1.0 - tau);
+  at::_foreach_add_(t, s, tau);
 }
 
 void hard_update(torch::nn::Module& target, const torch::nn::Module& source) {
