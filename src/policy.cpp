@@ -8,6 +8,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/build_info.h"
+#include "ddpg/config.h"
 #include "ddpg/errors.h"
 
 namespace ddpg {
@@ -135,6 +136,26 @@ PolicyMetadata PolicyMetadata::from_json(const std::string& text, const std::str
   } catch (const nlohmann::json::exception& e) {
     throw Error(source + ": invalid policy metadata: " + e.what());
   }
+}
+
+PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::int64_t training_steps,
+                               int training_episodes, double final_test_return) {
+  PolicyMetadata m;
+  m.env_id = config.env;
+  m.observation_size = static_cast<std::int64_t>(env.observation_space.size());
+  m.action_size = static_cast<std::int64_t>(env.action_space.size());
+  m.action_low = env.action_space.low;
+  m.action_high = env.action_space.high;
+  m.scale_actions = config.scale_actions;
+  m.clip_actions = config.clip_actions;
+  m.preset = config.preset;
+  m.config_toml = to_toml(config);
+  m.seed = config.seed;
+  m.training_steps = training_steps;
+  m.training_episodes = training_episodes;
+  m.final_test_return = final_test_return;
+  m.torch_version = build_info().torch_version;
+  return m;
 }
 
 void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {

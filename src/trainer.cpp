@@ -20,6 +20,7 @@
 #include "ddpg/policy.h"
 #include "ddpg/replay_buffer.h"
 #include "ddpg/run_files.h"
+#include "ddpg/statistics.h"
 
 namespace ddpg {
 namespace {
@@ -249,29 +250,14 @@ void Trainer::finish(TrainResult& result) {
   result.episodes = config_.episodes;
   result.wall_seconds = wall_before_ + seconds_since(t0_);
   if (!final_returns_.empty()) {
-    double sum = 0, sq = 0;
-    for (double r : final_returns_) sum += r;
-    result.final_test_mean = sum / final_returns_.size();
-    for (double r : final_returns_) sq += (r - result.final_test_mean) * (r - result.final_test_mean);
-    result.final_test_std = std::sqrt(sq / final_returns_.size());
+    const Summary s = summarize(final_returns_);
+    result.final_test_mean = s.mean;
+    result.final_test_std = s.std;
   }
 
   write_file_atomically(path("agent.pt"), [&](const std::string& tmp) { agent_.save(tmp); });
-  PolicyMetadata meta;
-  meta.env_id = config_.env;
-  meta.observation_size = n_obs_;
-  meta.action_size = n_act_;
-  meta.action_low = env_->spec().action_space.low;
-  meta.action_high = env_->spec().action_space.high;
-  meta.scale_actions = config_.scale_actions;
-  meta.clip_actions = config_.clip_actions;
-  meta.preset = config_.preset;
-  meta.config_toml = to_toml(config_);
-  meta.seed = config_.seed;
-  meta.training_steps = total_steps_;
-  meta.training_episodes = config_.episodes;
-  meta.final_test_return = result.final_test_mean;
-  meta.torch_version = build_info().torch_version;
+  const PolicyMetadata meta =
+      policy_metadata(config_, env_->spec(), total_steps_, config_.episodes, result.final_test_mean);
   write_file_atomically(path("actor.pt"),
                         [&](const std::string& tmp) { export_actor(agent_.actor, actions_, meta, tmp); });
 

@@ -40,6 +40,12 @@ struct PolicyMetadata {
   static PolicyMetadata from_json(const std::string& text, const std::string& source);
 };
 
+struct Config;
+struct EnvSpec;
+// The metadata of a run's policy: env, bounds and action handling from the config.
+PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::int64_t training_steps,
+                               int training_episodes, double final_test_return);
+
 // Writes the actor as TorchScript, with metadata.json as an extra file.
 void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata,
                   const std::string& path);

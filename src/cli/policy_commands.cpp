@@ -16,6 +16,7 @@
 #include "ddpg/errors.h"
 #include "ddpg/policy.h"
 #include "ddpg/run_files.h"
+#include "ddpg/statistics.h"
 #include "ddpg/trainer.h"
 
 namespace ddpg::cli {
@@ -67,13 +68,8 @@ int run_eval(const EvalArgs& args) {
     if (csv) csv->row({std::to_string(i), format_number(total), std::to_string(length), terminated ? "1" : "0"});
   }
   if (!returns.empty()) {
-    double mean = 0, sq = 0;
-    for (double r : returns) mean += r;
-    mean /= returns.size();
-    for (double r : returns) sq += (r - mean) * (r - mean);
-    std::cout << fmt::format("mean {:.4f}  std {:.4f}  min {:.4f}  max {:.4f}\n", mean,
-                             std::sqrt(sq / returns.size()), *std::min_element(returns.begin(), returns.end()),
-                             *std::max_element(returns.begin(), returns.end()));
+    const Summary s = summarize(returns);
+    std::cout << fmt::format("mean {:.4f}  std {:.4f}  min {:.4f}  max {:.4f}\n", s.mean, s.std, s.min, s.max);
   }
   return 0;
 }
@@ -92,26 +88,18 @@ int run_export(const ExportArgs& args) {
   DDPG agent(config, static_cast<std::int64_t>(env->observation_size()), static_cast<std::int64_t>(env->action_size()),
              torch::kCPU);
   agent.load((dir / "agent.pt").string());
-  PolicyMetadata meta;
-  meta.env_id = config.env;
-  meta.observation_size = static_cast<std::int64_t>(env->observation_size());
-  meta.action_size = static_cast<std::int64_t>(env->action_size());
-  meta.action_low = env->spec().action_space.low;
-  meta.action_high = env->spec().action_space.high;
-  meta.scale_actions = config.scale_actions;
-  meta.clip_actions = config.clip_actions;
-  meta.preset = config.preset;
-  meta.config_toml = to_toml(config);
-  meta.seed = config.seed;
-  meta.torch_version = build_info().torch_version;
+  std::int64_t steps = 0;
+  int episodes = 0;
+  double final_return = 0;
   if (fs::exists(dir / "summary.json")) {
     const auto s = nlohmann::json::parse(read_text_file((dir / "summary.json").string()), nullptr, false);
     if (!s.is_discarded()) {
-      meta.training_steps = s.value("total_steps", 0LL);
-      meta.training_episodes = s.value("episodes", 0);
-      meta.final_test_return = s.value("final_test_mean", 0.0);
+      steps = s.value("total_steps", 0LL);
+      episodes = s.value("episodes", 0);
+      final_return = s.value("final_test_mean", 0.0);
     }
   }
+  const PolicyMetadata meta = policy_metadata(config, env->spec(), steps, episodes, final_return);
   const std::string out = args.out.empty() ? (dir / "actor.pt").string() : args.out;
   export_actor(agent.actor, ActionMap(env->spec().action_space, config.scale_actions, config.clip_actions), meta, out);
   std::cout << "wrote " << out << "\n";
