@@ -14,6 +14,7 @@ endif()
 
 option(DDPG_BUILD_TESTS "Build the googletest suite" ON)
 option(DDPG_USE_PCH "Precompile the LibTorch headers (much faster rebuilds)" ON)
+option(DDPG_WITH_RENDER "Build `ddpg render` when Cairo and giflib are found" ON)
 set(DDPG_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
 set(DDPG_DEPS_DIR "${PROJECT_SOURCE_DIR}/.deps" CACHE PATH
     "Plain include directory searched for header-only dependencies (machines without packages)")
@@ -80,13 +81,31 @@ add_executable(ddpg_cli
   src/cli/main.cpp
   src/cli/env_commands.cpp
   src/cli/train_commands.cpp
-  src/cli/policy_commands.cpp)
+  src/cli/policy_commands.cpp
+  src/cli/render_command.cpp)
 target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml)
 target_compile_options(ddpg_cli PRIVATE -Wall -Wextra)
 set_target_properties(ddpg_cli PROPERTIES OUTPUT_NAME ddpg)
 if(DDPG_USE_PCH)
   target_precompile_headers(ddpg_cli REUSE_FROM ddpg_core)
 endif()
+
+# ---- optional rendering (Cairo draws, giflib encodes) ---------------------------
+set(DDPG_HAVE_RENDER OFF)
+if(DDPG_WITH_RENDER)
+  find_package(PkgConfig QUIET)
+  if(PkgConfig_FOUND)
+    pkg_check_modules(DDPG_CAIRO QUIET IMPORTED_TARGET cairo)
+  endif()
+  find_package(GIF QUIET)
+  if(DDPG_CAIRO_FOUND AND GIF_FOUND)
+    set(DDPG_HAVE_RENDER ON)
+    target_sources(ddpg_core PRIVATE src/render.cpp)
+    target_link_libraries(ddpg_core PRIVATE PkgConfig::DDPG_CAIRO GIF::GIF)
+    target_compile_definitions(ddpg_core PUBLIC DDPG_HAVE_RENDER=1)
+  endif()
+endif()
+message(STATUS "ddpg: rendering (ddpg render): ${DDPG_HAVE_RENDER}")
 
 # ---- install + package config: find_package(ddpg) then ddpg::ddpg ------------
 install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets

@@ -19,6 +19,9 @@
 #include "ddpg/exploration.h"
 #include "ddpg/policy.h"
 #include "ddpg/replay_buffer.h"
+#ifdef DDPG_HAVE_RENDER
+#include "ddpg/render.h"
+#endif
 #include "ddpg/run_files.h"
 #include "ddpg/statistics.h"
 
@@ -237,7 +240,23 @@ void Trainer::end_episode() {
 void Trainer::evaluate(int after_episode) {
   final_returns_.clear();
   for (int i = 0; i < config_.test_episodes; ++i) {
-    const EpisodeResult e = run_test_episode(agent_, actions_, *test_env_, test_episode_seed(config_.seed, i));
+    StepObserver draw;
+#ifdef DDPG_HAVE_RENDER
+    std::unique_ptr<AnimationWriter> gif;
+    const bool last = after_episode + 1 == config_.episodes;
+    if (i == 0 && options_.render_every > 0 && ((after_episode + 1) % options_.render_every == 0 || last)) {
+      fs::create_directories(path("renders"));
+      gif = make_animation_writer(path(fmt::format("renders/episode-{:05d}.gif", after_episode + 1)), 30);
+      draw = [&](const Env& env, const std::vector<double>& a, int t, double total) {
+        gif->add(draw_env(env, a, fmt::format("{}  after episode {}  t {}  R {:.1f}", config_.env, after_episode + 1, t, total),
+                          250, 250));
+      };
+    }
+#endif
+    const EpisodeResult e = run_test_episode(agent_, actions_, *test_env_, test_episode_seed(config_.seed, i), draw);
+#ifdef DDPG_HAVE_RENDER
+    if (gif) gif->finish();
+#endif
     eval_csv_.row({std::to_string(after_episode), std::to_string(total_steps_), std::to_string(i),
                    format_number(e.total_reward), std::to_string(e.length), e.reached_terminal ? "1" : "0"});
     final_returns_.push_back(e.total_reward);
@@ -416,12 +435,14 @@ std::uint64_t test_episode_seed(std::uint64_t run_seed, int i) {
   return derive_seed(derive_seed(run_seed, kTestEnv), static_cast<std::uint64_t>(i));
 }
 
-EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env, std::uint64_t seed) {
+EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env, std::uint64_t seed,
+                               const StepObserver& on_step) {
   const std::size_t n_obs = env.observation_size(), n_act = env.action_size();
   std::vector<float> s(n_obs), mu(n_act), a(n_act);
   std::vector<double> env_a(n_act);
   EpisodeResult result;
   env.reset(seed, s.data());
+  if (on_step) on_step(env, {}, 0, 0.0);
   for (;;) {
     agent.act(s.data(), mu.data());
     actions.exploit(mu.data(), a.data());
@@ -429,6 +450,7 @@ EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env, 
     const StepResult r = env.step(env_a.data(), s.data());
     result.total_reward += r.reward;
     ++result.length;
+    if (on_step) on_step(env, env_a, result.length, result.total_reward);
     if (r.terminated) result.reached_terminal = true;
     if (r.terminated || r.truncated) return result;
   }

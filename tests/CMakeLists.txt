@@ -50,6 +50,11 @@ foreach(script cli_test env_parity_test train_test policy_python_test resume_tes
             --source ${PROJECT_SOURCE_DIR} --tests-binary $<TARGET_FILE:ddpg_tests>)
 endforeach()
 set_tests_properties(train_test policy_python_test resume_test PROPERTIES TIMEOUT 600)
+if(DDPG_HAVE_RENDER)
+  add_test(NAME render_test
+    COMMAND ${DDPG_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/render_test.py
+            --ddpg $<TARGET_FILE:ddpg_cli> --tmp ${CMAKE_BINARY_DIR}/test-tmp/render_test --source ${PROJECT_SOURCE_DIR})
+endif()
 
 # Install the package into a scratch prefix and build examples/controller
 # against it with find_package(ddpg): proves the installed package works.

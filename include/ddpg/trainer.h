@@ -11,6 +11,7 @@
 #include <atomic>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "ddpg/config.h"
 
@@ -40,6 +41,9 @@ struct TrainOptions {
   // Set (by a signal handler) to a signal number: finish the current step,
   // write a checkpoint, close the files and return.
   const std::atomic<int>* stop_signal = nullptr;
+  // Every K training episodes (and at the end) draw the first test episode
+  // into RUN/renders/episode-<k>.gif (needs a build with rendering).
+  int render_every = 0;
 };
 
 // A new run into an empty or missing directory.
@@ -59,8 +63,11 @@ struct EpisodeResult {
 };
 
 // One noise-free episode of the agent's policy from env.reset(seed).
-EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env,
-                               std::uint64_t seed);
+// on_step, if given, sees the env after reset (t = 0, no action) and after
+// every step, with the action sent and the return so far.
+using StepObserver = std::function<void(const Env& env, const std::vector<double>& action, int t, double total)>;
+EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env, std::uint64_t seed,
+                               const StepObserver& on_step = nullptr);
 
 // The seed of noise-free test episode i of a run with this seed. Every
 // evaluation point uses the same starts, so the test curve compares like with like.

@@ -18,6 +18,7 @@ struct Command {
 std::vector<Command> add_env_commands(CLI::App& app);
 std::vector<Command> add_train_commands(CLI::App& app);
 std::vector<Command> add_policy_commands(CLI::App& app);
+std::vector<Command> add_render_commands(CLI::App& app);
 
 // Strict number parsing for user input: the whole text, finite.
 double parse_finite(const std::string& text, const std::string& what);

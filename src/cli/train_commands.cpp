@@ -45,6 +45,7 @@ struct TrainArgs {
   long long seed = -1;
   std::string device;
   std::string out;
+  int render_every = 0;
   bool help_config = false;
   bool print_config = false;
 };
@@ -94,6 +95,10 @@ int run_train(const TrainArgs& args) {
   TrainOptions options;
   options.interactive = isatty(STDOUT_FILENO);
   options.stop_signal = &stop_signal;
+  options.render_every = args.render_every;
+#ifndef DDPG_HAVE_RENDER
+  if (args.render_every > 0) throw UsageError("--render-every: this ddpg was built without rendering (Cairo, giflib)");
+#endif
   install_stop_handlers();
   TrainResult r;
   if (!args.resume_dir.empty()) {
@@ -168,6 +173,9 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(CLI::NonNegativeNumber);
   train->add_option("--device", args->device, "cpu, cuda, cuda:N or auto (overrides the config's)");
   train->add_option("--out", args->out, "run directory (default runs/<env>_<noise>_seed<N>_<time>)");
+  train->add_option("--render-every", args->render_every,
+                    "draw the first test episode every K episodes into RUN/renders/ (GIF)")
+      ->check(CLI::NonNegativeNumber);
   train->add_flag("--help-config", args->help_config, "list every config key with defaults and sources");
   train->add_flag("--print-config", args->print_config, "print the effective config as TOML and exit");
   auto* bench = app.add_subcommand("bench", "measure env, acting, update and training speed");

@@ -1,0 +1,81 @@
+"""`ddpg render` output, decoded with Debian's python3-pil: size, frame count,
+motion between frames, the rod where a known state puts it, clear errors."""
+import os
+import unittest
+
+from PIL import Image, ImageChops
+
+import harness
+
+ROD = (204, 77, 77)
+
+
+def close(pixel, color, tol=40):
+    return all(abs(a - b) <= tol for a, b in zip(pixel[:3], color))
+
+
+class Render(unittest.TestCase):
+    def render(self, *args, check=True):
+        return harness.ddpg("render", *args, check=check)
+
+    def test_gif_size_frames_and_motion(self):
+        out = os.path.join(harness.ARGS.tmp, "random.gif")
+        self.render("--random", "--env", "Pendulum-v1", "--seed", "3", "--width", "160", "--height", "120", "--out", out)
+        im = Image.open(out)
+        self.assertEqual(im.size, (160, 120))
+        self.assertEqual(im.n_frames, 201)  # the start + 200 steps
+        frames = []
+        for i in (10, 11, 12, 13):
+            im.seek(i)
+            frames.append(im.convert("RGB"))
+        for a, b in zip(frames, frames[1:]):
+            self.assertIsNotNone(ImageChops.difference(a, b).getbbox(), "consecutive frames are identical")
+
+    def test_known_states_put_the_rod_where_it_must_be(self):
+        w = h = 200
+        scale = w / 4.4  # Gymnasium's: the world spans [-2.2, 2.2]
+        for state, rod_at, empty_at in [("0,0", (w / 2, h / 2 - 0.6 * scale), (w / 2, h / 2 + 0.6 * scale)),
+                                        ("3.14159265,0", (w / 2, h / 2 + 0.6 * scale), (w / 2, h / 2 - 0.6 * scale)),
+                                        ("1.57079633,0", (w / 2 - 0.6 * scale, h / 2), (w / 2 + 0.6 * scale, h / 2))]:
+            with self.subTest(state=state):
+                out = harness.tmp("frames_" + state.replace(",", "_").replace(".", ""))
+                self.render("--random", "--env", "Pendulum-v1", f"--state={state}", "--width", str(w), "--height", str(h),
+                            "--every", "500", "--out", out)
+                frame = Image.open(os.path.join(out, "frame-00000.png")).convert("RGB")
+                self.assertTrue(close(frame.getpixel(tuple(map(int, rod_at))), ROD), f"no rod at {rod_at}")
+                self.assertTrue(close(frame.getpixel(tuple(map(int, empty_at))), (255, 255, 255), 5),
+                                f"not background at {empty_at}")
+
+    def test_mountain_car(self):
+        out = os.path.join(harness.ARGS.tmp, "mc.gif")
+        self.render("--random", "--env", "MountainCarContinuous-v0", "--every", "50", "--width", "100", "--height", "80",
+                    "--out", out)
+        im = Image.open(out)
+        self.assertEqual(im.size, (100, 80))
+        self.assertGreaterEqual(im.n_frames, 2)
+
+    def test_policy_rollout_and_train_render_every(self):
+        run = harness.tmp("run")
+        harness.ddpg("train", "--set", "episodes=2", "--set", "test_episodes=1", "--set", "test_every=1",
+                     "--render-every", "1", "--out", run, check=True)
+        self.assertEqual(sorted(os.listdir(os.path.join(run, "renders"))), ["episode-00001.gif", "episode-00002.gif"])
+        self.assertEqual(Image.open(os.path.join(run, "renders", "episode-00002.gif")).n_frames, 201)
+        out = os.path.join(harness.ARGS.tmp, "policy.gif")
+        r = self.render("--policy", os.path.join(run, "actor.pt"), "--width", "64", "--height", "64", "--out", out)
+        self.assertIn("wrote", r.stdout)
+        self.assertEqual(Image.open(out).size, (64, 64))
+
+    def test_errors(self):
+        r = self.render("--policy", "/nonexistent/actor.pt", "--out", os.path.join(harness.ARGS.tmp, "x.gif"), check=False)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("does not exist", r.stderr)
+        r = self.render("--random", "--out", "/proc/nope/x.gif", check=False)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("cannot write '/proc/nope/x.gif'", r.stderr)
+        r = self.render("--out", os.path.join(harness.ARGS.tmp, "y.gif"), check=False)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("--policy", r.stderr)
+
+
+if __name__ == "__main__":
+    harness.main()
