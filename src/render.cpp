@@ -72,9 +72,10 @@ void draw_pendulum(cairo_t* cr, const Pendulum& p, double torque, int w, int h) 
 // [-1.2, 0.6], a 40x20 car raised 10 px, two wheels, the flag at 0.45.
 void draw_mountain_car(cairo_t* cr, const MountainCarContinuous& m, int w, int h) {
   const double lo = MountainCarContinuous::kMinPosition, hi = MountainCarContinuous::kMaxPosition;
-  const double scale = w / (hi - lo);
-  const double base = h - (h - 1.0 * scale) / 2;  // centre the picture vertically
-  auto X = [&](double x) { return (x - lo) * scale; };
+  // Fit the track (heights 0.1 to 1.0), the 50 px flag and the text line into the frame.
+  const double scale = std::min(w / (hi - lo), (h - 90.0) / 0.9);
+  const double left = (w - (hi - lo) * scale) / 2, base = h - 15 + 0.1 * scale;
+  auto X = [&](double x) { return left + (x - lo) * scale; };
   auto Y = [&](double y) { return base - y * scale; };
   cairo_set_source_rgb(cr, 0, 0, 0);
   cairo_set_line_width(cr, 2);
