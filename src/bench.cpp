@@ -12,6 +12,7 @@
 #include "ddpg/build_info.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/envs/registry.h"
+#include "ddpg/run_files.h"
 #include "ddpg/trainer.h"
 
 namespace ddpg {
@@ -100,11 +101,11 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     e.threads = o.threads;
     e.device = o.device;
     const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
-    std::filesystem::remove_all(dir);
+    remove_tree(dir.string());
     TrainOptions quiet;
     quiet.log_every = 0;
     const TrainResult r = train(e, dir.string(), quiet);
-    std::filesystem::remove_all(dir);
+    remove_tree(dir.string());
     rows.push_back({"train Pendulum-v1, report preset", r.steps_per_second, "steps/s",
                     fmt::format("{} episodes after warm-up, 1 update per step, on {}", e.episodes, device.str())});
   }

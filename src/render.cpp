@@ -15,6 +15,7 @@
 #include "ddpg/envs/mountain_car_continuous.h"
 #include "ddpg/envs/pendulum.h"
 #include "ddpg/errors.h"
+#include "ddpg/run_files.h"
 
 namespace ddpg {
 namespace fs = std::filesystem;
@@ -251,8 +252,7 @@ class Mp4Writer final : public PngDirectoryWriter {
         path_(std::move(path)),
         fps_(fps) {}
   ~Mp4Writer() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
+    remove_tree(dir_);
   }
   void finish() override {
     const std::string cmd = fmt::format("ffmpeg -loglevel error -y -framerate {} -i '{}/frame-%05d.png' -pix_fmt yuv420p "

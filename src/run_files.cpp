@@ -70,6 +70,16 @@ void write_text_file(const std::string& path, const std::string& text) {
   if (!out) throw Error("cannot write '" + path + "': " + std::strerror(errno));
 }
 
+void remove_tree(const std::string& path) {
+  std::error_code ec;
+  if (fs::is_directory(fs::symlink_status(path, ec))) {
+    std::vector<fs::path> children;
+    for (const auto& e : fs::directory_iterator(path, ec)) children.push_back(e.path());
+    for (const auto& c : children) remove_tree(c.string());
+  }
+  fs::remove(path, ec);
+}
+
 std::string read_text_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("cannot read '" + path + "': " + std::strerror(errno));

@@ -37,6 +37,9 @@ class CsvWriter {
 std::string format_number(double value);
 
 void write_text_file(const std::string& path, const std::string& text);
+// Removes a directory tree. Not std::filesystem::remove_all: PyTorch 2.11's
+// libtorch.so exports its own copy of that symbol, which crashes when ours binds to it.
+void remove_tree(const std::string& path);
 std::string read_text_file(const std::string& path);
 // Creates the directory (and parents). Throws Error if it exists and is not
 // empty, or cannot be created.
