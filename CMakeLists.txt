@@ -6,7 +6,7 @@ project(ddpg VERSION 0.1.0 LANGUAGES CXX)
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
-# One setting for libraries and programs, so programs can reuse the libraries' precompiled header.
+# Position-independent code everywhere (shared libraries, PIE programs).
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -87,7 +87,8 @@ target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddp
 target_compile_options(ddpg_cli PRIVATE -Wall -Wextra)
 set_target_properties(ddpg_cli PROPERTIES OUTPUT_NAME ddpg)
 if(DDPG_USE_PCH)
-  target_precompile_headers(ddpg_cli REUSE_FROM ddpg_core)
+  # Its own: a library PCH (-fPIC) cannot serve an executable (-fPIE).
+  target_precompile_headers(ddpg_cli PRIVATE <torch/torch.h>)
 endif()
 
 # ---- optional rendering (Cairo draws, giflib encodes) ---------------------------

@@ -160,7 +160,7 @@ TrainResult Trainer::run() {
     } else {
       // Select a_t = mu(s_t) + eps_k N_t
       agent_.act(s_.data(), mu_.data());
-      check_finite(mu_[0], "the actor's action");
+      for (float m : mu_) check_finite(m, "the actor's action");
       noise_->sample(noise_rng_, n_.data());
       actions_.explore(mu_.data(), n_.data(), eps_, a_.data());
       actions_.to_env(a_.data(), env_a_.data());

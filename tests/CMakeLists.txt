@@ -31,7 +31,7 @@ add_executable(ddpg_tests
 target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_dep_toml GTest::gtest_main)
 target_compile_definitions(ddpg_tests PRIVATE DDPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(DDPG_USE_PCH)
-  target_precompile_headers(ddpg_tests REUSE_FROM ddpg_core)
+  target_precompile_headers(ddpg_tests PRIVATE <torch/torch.h>)
 endif()
 gtest_discover_tests(ddpg_tests DISCOVERY_TIMEOUT 120
   PROPERTIES ENVIRONMENT "DDPG_TEST_TMP=${CMAKE_BINARY_DIR}/test-tmp")

@@ -4,18 +4,12 @@
 
 #include "ddpg/config.h"
 #include "ddpg/errors.h"
+#include "test_util.h"
 
 namespace ddpg {
 namespace {
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const UsageError& e) {
-    return e.what();
-  }
-  return "";
-}
+std::string error_of(const std::function<void()>& f) { return test::error_of<UsageError>(f); }
 
 TEST(Config, ReportPresetIsTheReferenceCode) {
   const Config c = report_preset();

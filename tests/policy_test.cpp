@@ -39,14 +39,7 @@ std::string exported(const std::string& name, Actor& actor, bool scale, bool cli
   return path;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+std::string error_of(const std::function<void()>& f) { return test::error_of<Error>(f); }
 
 TEST(Policy, ExportedMatchesLiveActorOn1000Observations) {
   torch::manual_seed(10);

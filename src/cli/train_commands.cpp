@@ -122,10 +122,12 @@ int run_train(const TrainArgs& args) {
                              r.stopped_by_signal == SIGINT ? "SIGINT" : "SIGTERM", r.total_steps, r.run_dir);
     return 128 + r.stopped_by_signal;
   }
-  std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); final test return "
-                           "{:.2f} +- {:.2f} over {} episodes\nrun directory: {}\n",
-                           r.total_steps, r.wall_seconds, r.steps_per_second, r.final_test_mean, r.final_test_std,
-                           config.test_episodes, r.run_dir);
+  const std::string test = config.test_episodes > 0
+                               ? fmt::format("final test return {:.2f} +- {:.2f} over {} episodes", r.final_test_mean,
+                                             r.final_test_std, config.test_episodes)
+                               : std::string("no test episodes");
+  std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); {}\nrun directory: {}\n",
+                           r.total_steps, r.wall_seconds, r.steps_per_second, test, r.run_dir);
   return 0;
 }
 
