@@ -46,6 +46,19 @@ const char* const kEpisodeColumns[] = {"episode", "total_steps", "return", "leng
                                        "actor_loss", "mean_q", "updates", "wall_s"};
 const char* const kEvalColumns[] = {"after_episode", "total_steps", "test_episode", "return", "length", "terminated"};
 
+// A resumed run may change only the keys resume_may_change() allows.
+void refuse_changes(const Config& original, const Config& now, const std::string& what) {
+  for (const auto& key : differing_keys(original, now)) {
+    if (resume_may_change(key)) continue;
+    const std::string toml = to_toml(original);
+    const auto at = toml.find("\n" + key + " = ");
+    const auto start = at == std::string::npos ? 0 : at + key.size() + 4;
+    throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
+                                 "checkpoint_every, keep_checkpoints, device and threads may change",
+                                 what, key, toml.substr(start, toml.find('\n', start) - start)));
+  }
+}
+
 // One training run: Algorithm 1 with the report's warm-up and eps schedule.
 // All of its state lives here so that a checkpoint can capture it whole,
 // between any two environment steps.
@@ -401,6 +414,10 @@ void Trainer::load_checkpoint(const std::string& file) {
     throw Error("cannot read checkpoint '" + file + "': " + e.what_without_backtrace());
   }
   try {
+    // The checkpoint's own config, not only config.toml (which a person may have edited).
+    Config saved;
+    apply_toml(saved, state.at("config_toml").get<std::string>(), file);
+    refuse_changes(saved, config_, "from '" + file + "'");
     replay_.restore(state.at("replay_size").get<std::int64_t>(), state.at("replay_position").get<std::int64_t>());
     episode_ = state.at("episode").get<int>();
     in_episode_ = state.at("in_episode").get<bool>();
@@ -480,16 +497,7 @@ Config load_run_config(const std::string& run_dir) {
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options) {
   validate(config, "config");
   const Config original = load_run_config(run_dir);
-  for (const auto& key : differing_keys(original, config))
-    if (!resume_may_change(key))
-      throw UsageError(fmt::format("cannot resume '{}' with a different '{}' (the run has {}); only episodes, "
-                                   "checkpoint_every, keep_checkpoints, device and threads may change",
-                                   run_dir, key, [&] {
-                                     const std::string toml = to_toml(original);
-                                     const auto at = toml.find("\n" + key + " = ");
-                                     const auto start = at == std::string::npos ? 0 : at + key.size() + 4;
-                                     return toml.substr(start, toml.find('\n', start) - start);
-                                   }()));
+  refuse_changes(original, config, "'" + run_dir + "'");
   configure_runtime(config.threads);
   const CheckpointSearch found = find_latest_checkpoint((fs::path(run_dir) / "checkpoints").string());
   for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";

@@ -98,6 +98,13 @@ class Resume(unittest.TestCase):
         r = harness.ddpg("train", "--resume", harness.ARGS.tmp)
         self.assertEqual(r.returncode, 2)
         self.assertIn("not a run directory", r.stderr)
+        # An edited config.toml does not get past the checkpoint's own record of the config.
+        path = os.path.join(run, "config.toml")
+        text = open(path).read()
+        open(path, "w").write(text.replace("gamma = 0.95", "gamma = 0.9"))
+        r = harness.ddpg("train", "--resume", run, "--set", "episodes=7")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("different 'gamma'", r.stderr)
 
     def test_corrupt_checkpoints_are_detected(self):
         run = harness.tmp("corrupt")
