@@ -176,8 +176,17 @@ void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& 
   }
 }
 
-Policy::Policy(torch::jit::Module module, PolicyMetadata metadata, torch::Device device)
-    : module_(std::move(module)), metadata_(std::move(metadata)), device_(device) {}
+Policy::Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device)
+    : path_(std::move(path)), module_(std::move(module)), metadata_(std::move(metadata)), device_(device) {}
+
+void Policy::check_env(const EnvSpec& env) const {
+  if (static_cast<std::int64_t>(env.observation_space.size()) != metadata_.observation_size)
+    throw Error(fmt::format("policy '{}' takes {} observation values but {} gives {}", path_,
+                            metadata_.observation_size, env.id, env.observation_space.size()));
+  if (static_cast<std::int64_t>(env.action_space.size()) != metadata_.action_size)
+    throw Error(fmt::format("policy '{}' outputs {} action values but {} takes {}", path_, metadata_.action_size,
+                            env.id, env.action_space.size()));
+}
 
 Policy Policy::load(const std::string& path, torch::Device device) {
   std::error_code ec;
@@ -201,7 +210,7 @@ Policy Policy::load(const std::string& path, torch::Device device) {
   for (const auto& p : module.parameters(/*recurse=*/true)) parameters.push_back(p);
   if (parameters_checksum(parameters) != metadata.parameters_fnv1a64)
     throw Error("'" + path + "' is corrupt: its weights do not match the checksum in its metadata");
-  return Policy(std::move(module), std::move(metadata), device);
+  return Policy(path, std::move(module), std::move(metadata), device);
 }
 
 torch::Tensor Policy::forward(const torch::Tensor& observations) {

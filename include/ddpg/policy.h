@@ -62,11 +62,15 @@ class Policy {
   // Batched: [batch, obs] or [obs] float32.
   torch::Tensor forward(const torch::Tensor& observations);
 
+  // Throws ddpg::Error when env's observation or action size is not the policy's.
+  void check_env(const EnvSpec& env) const;
+
   const PolicyMetadata& metadata() const { return metadata_; }
   torch::jit::Module& module() { return module_; }
 
  private:
-  Policy(torch::jit::Module module, PolicyMetadata metadata, torch::Device device);
+  Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device);
+  std::string path_;
   torch::jit::Module module_;
   PolicyMetadata metadata_;
   torch::Device device_;

@@ -35,12 +35,7 @@ int run_eval(const EvalArgs& args) {
   const PolicyMetadata& meta = policy.metadata();
   const std::string id = args.env.empty() ? meta.env_id : args.env;
   auto env = make_env(id);
-  if (static_cast<std::int64_t>(env->observation_size()) != meta.observation_size)
-    throw Error(fmt::format("policy '{}' takes {} observation values but {} gives {}", args.policy,
-                            meta.observation_size, id, env->observation_size()));
-  if (static_cast<std::int64_t>(env->action_size()) != meta.action_size)
-    throw Error(fmt::format("policy '{}' outputs {} action values but {} takes {}", args.policy, meta.action_size,
-                            id, env->action_size()));
+  policy.check_env(env->spec());
   // Default: the run's own seed, so the first episodes repeat its final test.
   const std::uint64_t seed = args.seed >= 0 ? static_cast<std::uint64_t>(args.seed) : meta.seed;
 

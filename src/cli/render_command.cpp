@@ -33,9 +33,7 @@ int run_render(const RenderArgs& args) {
   if (!args.policy.empty()) policy = std::make_unique<Policy>(Policy::load(args.policy));
   const std::string id = !args.env.empty() ? args.env : policy ? policy->metadata().env_id : "Pendulum-v1";
   auto env = make_env(id);
-  if (policy && static_cast<std::int64_t>(env->observation_size()) != policy->metadata().observation_size)
-    throw Error(fmt::format("policy '{}' takes {} observation values but {} gives {}", args.policy,
-                            policy->metadata().observation_size, id, env->observation_size()));
+  if (policy) policy->check_env(env->spec());
   const std::uint64_t seed = args.seed >= 0 ? static_cast<std::uint64_t>(args.seed) : policy ? policy->metadata().seed : 0;
   auto writer = make_animation_writer(args.out, args.fps / args.every);
   Rng action_rng(derive_seed(seed, 99));
@@ -49,14 +47,14 @@ int run_render(const RenderArgs& args) {
     }
     double total = 0;
     std::vector<double> action;
+    auto draw = [&](int t) {
+      const std::string a = action.empty() ? std::string("-") : fmt::format("{:+.2f}", action[0]);
+      writer->add(draw_env(*env, action, fmt::format("{}  ep {}  t {}  a {}  R {:.1f}", id, episode, t, a, total),
+                           args.width, args.height));
+      ++frames;
+    };
     for (int t = 0;; ++t) {
-      if (t % args.every == 0) {
-        const std::string line = fmt::format("{}  ep {}  t {}  a {}  R {:.1f}", id, episode, t,
-                                             action.empty() ? std::string("-") : fmt::format("{:+.2f}", action[0]), total);
-        writer->add(draw_env(*env, action, line, args.width, args.height));
-        ++frames;
-      }
-      if (t > 0 && (env->elapsed_steps() == 0)) break;
+      if (t % args.every == 0) draw(t);
       if (policy) {
         action = policy->act(obs);
       } else {
@@ -68,10 +66,7 @@ int run_render(const RenderArgs& args) {
       obs = step.observation;
       total += step.reward;
       if (step.terminated || step.truncated) {
-        writer->add(draw_env(*env, action,
-                             fmt::format("{}  ep {}  t {}  a {:+.2f}  R {:.1f}", id, episode, t + 1, action[0], total),
-                             args.width, args.height));
-        ++frames;
+        draw(t + 1);  // the final state, always
         std::cout << fmt::format("episode {}: return {:.2f}, {} steps\n", episode, total, t + 1);
         break;
       }
