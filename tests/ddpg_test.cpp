@@ -138,20 +138,3 @@ TEST(DDPG, ActMatchesActorForward) {
 
 }  // namespace
 }  // namespace ddpg
-
-#include "ddpg/statistics.h"
-
-namespace ddpg {
-namespace {
-
-TEST(Statistics, SummaryUsesPopulationStd) {
-  const Summary s = summarize({1.0, 2.0, 3.0, 4.0});
-  EXPECT_DOUBLE_EQ(s.mean, 2.5);
-  EXPECT_DOUBLE_EQ(s.std, std::sqrt(1.25));
-  EXPECT_EQ(s.min, 1.0);
-  EXPECT_EQ(s.max, 4.0);
-  EXPECT_EQ(summarize({}).mean, 0.0);
-}
-
-}  // namespace
-}  // namespace ddpg

@@ -1,7 +1,10 @@
 #pragma once
-// Summaries of returns over episodes or seeds.
-#include <algorithm>
-#include <cmath>
+// Statistics of returns over episodes or seeds, for run summaries and studies
+// (../shared/docs/reference-setup.md sec. 4, after Agarwal et al. 2021,
+// "Deep RL at the Edge of the Statistical Precipice").
+#include <cstdint>
+#include <functional>
+#include <limits>
 #include <vector>
 
 namespace ddpg {
@@ -9,18 +12,39 @@ namespace ddpg {
 struct Summary {
   double mean = 0, std = 0, min = 0, max = 0;  // std: population (divides by n), as numpy's default
 };
+Summary summarize(const std::vector<double>& values);
 
-inline Summary summarize(const std::vector<double>& values) {
-  Summary s;
-  if (values.empty()) return s;
-  for (double v : values) s.mean += v;
-  s.mean /= static_cast<double>(values.size());
-  double sq = 0;
-  for (double v : values) sq += (v - s.mean) * (v - s.mean);
-  s.std = std::sqrt(sq / static_cast<double>(values.size()));
-  s.min = *std::min_element(values.begin(), values.end());
-  s.max = *std::max_element(values.begin(), values.end());
-  return s;
-}
+double mean(const std::vector<double>& values);
+// Quantile q in [0, 1] with linear interpolation between order statistics
+// (numpy's default "linear" method). +inf values sort last.
+double quantile(std::vector<double> values, double q);
+double median(const std::vector<double>& values);
+// Interquartile mean: the mean of what is left after removing floor(n/4)
+// values from each end (scipy.stats.trim_mean(x, 0.25), as rliable computes it).
+double interquartile_mean(std::vector<double> values);
+
+struct Interval {
+  double low = 0, high = 0;
+};
+
+// Percentile bootstrap: resamples `values` with replacement `resamples`
+// times, applies `statistic`, and returns the (1-level)/2 and (1+level)/2
+// quantiles of the results. Deterministic for a given seed.
+using Statistic = std::function<double(const std::vector<double>&)>;
+Interval bootstrap_ci(const std::vector<double>& values, const Statistic& statistic, double level = 0.95,
+                      int resamples = 10000, std::uint64_t seed = 0);
+
+// Wilson score interval for a success rate of k in n (z = 1.96 for 95%);
+// unlike the bootstrap it is not degenerate at 0/n or n/n.
+Interval wilson_interval(int successes, int n, double z = 1.959963984540054);
+
+// P(X > Y) + P(X = Y)/2 for X drawn from a, Y from b: the probability that a
+// random run of arm a beats a random run of arm b.
+double probability_of_improvement(const std::vector<double>& a, const std::vector<double>& b);
+// Its percentile-bootstrap interval, resampling the seeds of each arm independently.
+Interval probability_of_improvement_ci(const std::vector<double>& a, const std::vector<double>& b,
+                                       double level = 0.95, int resamples = 10000, std::uint64_t seed = 0);
+
+inline constexpr double kNever = std::numeric_limits<double>::infinity();
 
 }  // namespace ddpg
