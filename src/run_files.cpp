@@ -1,5 +1,9 @@
 #include "ddpg/run_files.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -103,6 +107,21 @@ void create_run_directory(const std::string& path) {
   if (!f) throw Error("output directory '" + path + "' is not writable: " + std::strerror(errno));
   std::fclose(f);
   fs::remove(probe, ec);
+}
+
+DirectoryLock::DirectoryLock(const std::string& dir, const std::string& what) {
+  const std::string file = (fs::path(dir) / ".lock").string();
+  fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw Error("cannot create " + file + ": " + std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd_);
+    fd_ = -1;
+    throw Error(what + " '" + dir + "' is in use by another ddpg process");
+  }
+}
+
+DirectoryLock::~DirectoryLock() {
+  if (fd_ >= 0) ::close(fd_);  // closing releases the lock
 }
 
 }  // namespace ddpg

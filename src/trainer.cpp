@@ -478,6 +478,7 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
   configure_runtime(config.threads);
   resolve_device(config.device);  // fail before touching the directory
   create_run_directory(run_dir);
+  const DirectoryLock lock(run_dir, "run directory");
   write_text_file((fs::path(run_dir) / "config.toml").string(), to_toml(config));
   torch::manual_seed(derive_seed(config.seed, kTorchInit));  // the networks' initial weights
   Trainer trainer(config, run_dir, options);
@@ -497,6 +498,7 @@ Config load_run_config(const std::string& run_dir) {
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options) {
   validate(config, "config");
   const Config original = load_run_config(run_dir);
+  const DirectoryLock lock(run_dir, "run directory");
   refuse_changes(original, config, "'" + run_dir + "'");
   configure_runtime(config.threads);
   const CheckpointSearch found = find_latest_checkpoint((fs::path(run_dir) / "checkpoints").string());
@@ -506,7 +508,10 @@ TrainResult resume(const std::string& run_dir, const Config& config, const Train
   Trainer trainer(config, run_dir, options);
   trainer.load_checkpoint(*found.latest);
   std::cout << "from " << *found.latest << "\n";
-  if (trainer.complete()) {
+  // Complete but without summary.json: stopped after the last checkpoint;
+  // run() then only writes the final files.
+  std::error_code ec;
+  if (trainer.complete() && fs::exists(fs::path(run_dir) / "summary.json", ec)) {
     TrainResult done;
     done.run_dir = run_dir;
     done.already_complete = true;

@@ -45,4 +45,19 @@ std::string read_text_file(const std::string& path);
 // empty, or cannot be created.
 void create_run_directory(const std::string& path);
 
+// An exclusive lock on a directory (flock on DIR/.lock), held while the
+// object lives, so that two processes never write one run or one study.
+// Throws Error naming `what` if another process holds it. The kernel drops
+// it when the process dies, however it dies.
+class DirectoryLock {
+ public:
+  DirectoryLock(const std::string& dir, const std::string& what);
+  ~DirectoryLock();
+  DirectoryLock(const DirectoryLock&) = delete;
+  DirectoryLock& operator=(const DirectoryLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 }  // namespace ddpg
