@@ -58,7 +58,10 @@ add_library(ddpg_core SHARED
   src/policy.cpp
   src/run_files.cpp
   src/bench.cpp
-  src/checkpoint.cpp)
+  src/checkpoint.cpp
+  src/statistics.cpp
+  src/study.cpp
+  src/study_report.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
@@ -82,8 +85,17 @@ add_executable(ddpg_cli
   src/cli/env_commands.cpp
   src/cli/train_commands.cpp
   src/cli/policy_commands.cpp
-  src/cli/render_command.cpp)
+  src/cli/render_command.cpp
+  src/cli/study_commands.cpp)
 target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml)
+# `ddpg study` draws its figures with matplotlib: Debian's /usr/bin/python3 has it
+# (the first python3 on PATH may not); DDPG_PYTHON overrides at run time.
+find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT DDPG_PYTHON)
+  find_program(DDPG_PYTHON NAMES python3)
+endif()
+target_compile_definitions(ddpg_cli PRIVATE DDPG_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"
+  DDPG_DEFAULT_PYTHON="$<IF:$<BOOL:${DDPG_PYTHON}>,${DDPG_PYTHON},python3>")
 target_compile_options(ddpg_cli PRIVATE -Wall -Wextra)
 set_target_properties(ddpg_cli PROPERTIES OUTPUT_NAME ddpg)
 if(DDPG_USE_PCH)
@@ -114,7 +126,8 @@ install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS ddpg_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/ddpg envs/include/ddpg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY configs DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
+install(DIRECTORY configs studies DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
+install(FILES scripts/study_figures.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
 install(EXPORT ddpgTargets NAMESPACE ddpg:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ddpg)
 include(CMakePackageConfigHelpers)
 configure_package_config_file(cmake/ddpgConfig.cmake.in

@@ -1,6 +1,7 @@
 #pragma once
 // The `ddpg` program's subcommands. Each add_* registers its options on the
 // app and returns what to run when it was chosen.
+#include <atomic>
 #include <functional>
 #include <string>
 #include <vector>
@@ -19,6 +20,11 @@ std::vector<Command> add_env_commands(CLI::App& app);
 std::vector<Command> add_train_commands(CLI::App& app);
 std::vector<Command> add_policy_commands(CLI::App& app);
 std::vector<Command> add_render_commands(CLI::App& app);
+std::vector<Command> add_study_commands(CLI::App& app);
+
+// SIGINT/SIGTERM: the first sets the returned flag (checkpoint and stop
+// cleanly); a second one exits at once.
+const std::atomic<int>* install_stop_handlers();
 
 // Strict number parsing for user input: the whole text, finite.
 double parse_finite(const std::string& text, const std::string& what);

@@ -42,7 +42,7 @@ int main(int argc, char** argv) {
 
   std::vector<ddpg::cli::Command> commands;
   for (auto add : {ddpg::cli::add_env_commands, ddpg::cli::add_train_commands, ddpg::cli::add_policy_commands,
-                   ddpg::cli::add_render_commands})
+                   ddpg::cli::add_render_commands, ddpg::cli::add_study_commands})
     for (auto& c : add(app)) commands.push_back(c);
 
   if (argc > 1 && argv[1][0] != '-') {

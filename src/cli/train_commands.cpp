@@ -19,22 +19,12 @@
 namespace ddpg::cli {
 namespace {
 
-// SIGINT/SIGTERM: the first asks the trainer to checkpoint and stop after the
-// current step; a second one stops at once.
 std::atomic<int> stop_signal{0};
 static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs a lock-free atomic");
 
 extern "C" void on_stop_signal(int sig) {
   if (stop_signal.load() != 0) _exit(128 + sig);
   stop_signal.store(sig);
-}
-
-void install_stop_handlers() {
-  struct sigaction action {};
-  action.sa_handler = on_stop_signal;
-  sigemptyset(&action.sa_mask);
-  sigaction(SIGINT, &action, nullptr);
-  sigaction(SIGTERM, &action, nullptr);
 }
 
 struct TrainArgs {
@@ -94,12 +84,11 @@ int run_train(const TrainArgs& args) {
 
   TrainOptions options;
   options.interactive = isatty(STDOUT_FILENO);
-  options.stop_signal = &stop_signal;
   options.render_every = args.render_every;
 #ifndef DDPG_HAVE_RENDER
   if (args.render_every > 0) throw UsageError("--render-every: this ddpg was built without rendering (Cairo, giflib)");
 #endif
-  install_stop_handlers();
+  options.stop_signal = install_stop_handlers();
   TrainResult r;
   if (!args.resume_dir.empty()) {
     std::cout << fmt::format("ddpg train: resuming {} ({} episodes)\n", args.resume_dir, config.episodes) << std::flush;
@@ -164,6 +153,15 @@ int run_bench(const BenchArgs& args) {
 }
 
 }  // namespace
+
+const std::atomic<int>* install_stop_handlers() {
+  struct sigaction action {};
+  action.sa_handler = on_stop_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  return &stop_signal;
+}
 
 std::vector<Command> add_train_commands(CLI::App& app) {
   auto* train = app.add_subcommand("train", "train a DDPG agent (Algorithm 1) and write a run directory");

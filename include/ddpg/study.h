@@ -1,0 +1,84 @@
+#pragma once
+// `ddpg study`: a grid of ordinary training runs (environments x noise types x
+// seeds x any other config keys), run N at a time as child processes, then
+// summarized with seed-level statistics (statistics.h) and figures.
+//
+// A study file (studies/report.toml) is TOML:
+//   name  = "report"
+//   seeds = [1, 2, 3]           # the same seeds for every arm
+//   [set]                       # config keys for every run, as in `ddpg train --config`
+//   preset = "report"
+//   episodes = 300
+//   [[grid]]                    # every combination of the listed values is an arm
+//   env = "Pendulum-v1"         # a single value is an axis of one
+//   noise = ["ou", "gauss"]
+//   [[grid]]                    # further grids add more arms
+//   env = "MountainCarContinuous-v0"
+//   noise = "gauss"
+//   episodes = 100              # grid keys override [set]
+//
+// The output directory holds study.toml (a copy of the file), runs/<arm>/seed<N>/
+// (run directories), logs/, and after the runs: runs.csv, stats.csv,
+// stats.json, stats.md and figures/.
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ddpg/config.h"
+
+namespace ddpg {
+
+struct StudyArm {
+  std::string name;  // "Pendulum-v1_ou", "Pendulum-v1_ou_scale_actions-true"
+  Config config;     // seed: the first of the study's seeds
+  std::vector<std::pair<std::string, std::string>> axes;  // the grid's key = value pairs
+  double success_threshold = 0;                             // success_threshold(env)
+};
+
+struct StudyRun {
+  int arm = 0;  // index into Study::arms
+  std::uint64_t seed = 0;
+  Config config;
+  std::string dir;  // relative to the output directory: runs/<arm>/seed<N>
+};
+
+struct Study {
+  std::string name;
+  std::string text;  // the study file as read
+  std::vector<std::uint64_t> seeds;
+  std::vector<StudyArm> arms;
+  std::vector<StudyRun> runs;
+};
+
+// The report's success thresholds (reference-setup.md sec. 4): Pendulum-v1
+// final test return >= -200, MountainCarContinuous-v0 >= 90.
+double success_threshold(const std::string& env);
+
+// Parses and expands a study file; every run's config is validated. Errors
+// are UsageErrors naming the file and the key.
+Study parse_study(const std::string& text, const std::string& source);
+Study load_study(const std::string& path);
+
+struct StudyOptions {
+  std::string out;      // output directory
+  int jobs = 1;         // runs at a time
+  std::string program;  // the ddpg executable to run `train` with
+  bool interactive = false;
+  const std::atomic<int>* stop_signal = nullptr;
+};
+
+struct StudyProgress {
+  int done = 0, failed = 0, left = 0;
+  int stopped_by_signal = 0;
+};
+
+// Runs every unfinished run: skips finished ones, resumes interrupted ones
+// from their checkpoints, starts the rest.
+StudyProgress run_study(const Study& study, const StudyOptions& options);
+
+// Statistics and tables over the finished runs of the study in `out`:
+// writes runs.csv, stats.csv, stats.json, stats.md and returns stats.md's text.
+std::string write_study_report(const Study& study, const std::string& out);
+
+}  // namespace ddpg

@@ -1,0 +1,156 @@
+#!/usr/bin/env python3
+"""The report's figures, over many seeds, from a `ddpg study` directory.
+
+  /usr/bin/python3 scripts/study_figures.py STUDY_DIR
+
+`ddpg study` calls this after its runs (and `ddpg study report` does too). It
+reads STUDY_DIR/stats.json and each run's episodes.csv and eval.csv, and writes
+800x500 PNGs into STUDY_DIR/figures/:
+
+  eps_schedule.png        the noise weight eps_k per training episode  (report Fig. 3)
+  training_<env>.png      training return per episode: median across seeds,
+                          interquartile band, each seed a faint line    (Fig. 4 Pendulum, Fig. 5 MountainCar)
+  testing_<env>.png       noise-free test return at each test point      (Fig. 6 for MountainCar)
+  profile_<env>.png       performance profile: fraction of runs whose final
+                          test return exceeds each value
+"""
+import csv
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+SIZE = (8, 5)  # inches at DPI: 800 x 500 pixels
+DPI = 100
+REPORT_FIGURE = {
+    ("training", "Pendulum-v1"): "report Fig. 4",
+    ("training", "MountainCarContinuous-v0"): "report Fig. 5",
+    ("testing", "MountainCarContinuous-v0"): "report Fig. 6",
+}
+COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def training_curve(run_dir):
+    """(training episode numbers from 1, returns)."""
+    rows = read_csv(os.path.join(run_dir, "episodes.csv"))
+    return np.array([int(r["episode"]) + 1 for r in rows]), np.array([float(r["return"]) for r in rows])
+
+
+def testing_curve(run_dir):
+    """(training episodes done at each test point, mean test return there)."""
+    points = {}
+    for r in read_csv(os.path.join(run_dir, "eval.csv")):
+        points.setdefault(int(r["after_episode"]) + 1, []).append(float(r["return"]))
+    xs = sorted(points)
+    return np.array(xs), np.array([np.mean(points[x]) for x in xs])
+
+
+def arm_label(arm, arms):
+    """The arm's name without what every arm on its env shares."""
+    same_env = [a for a in arms if a["env"] == arm["env"]]
+    parts = [f"{arm['noise']} noise"]
+    for key, value in arm["axes"].items():
+        if key in ("env", "noise"):
+            continue
+        if len({a["axes"].get(key) for a in same_env}) > 1:
+            parts.append(f"{key}={value}")
+    label = ", ".join(parts)
+    return f"{label} ({arm['finished']} seeds)"
+
+
+def band_plot(ax, curves, color, label):
+    """Each seed faint; median and interquartile band over the seeds that reached each x."""
+    for xs, ys in curves:
+        ax.plot(xs, ys, color=color, alpha=0.18, linewidth=0.7)
+    longest = max(len(xs) for xs, _ in curves)
+    grid = next(xs for xs, _ in curves if len(xs) == longest)
+    stack = np.full((len(curves), longest), np.nan)
+    for i, (_, ys) in enumerate(curves):
+        stack[i, : len(ys)] = ys
+    q25, q50, q75 = np.nanpercentile(stack, [25, 50, 75], axis=0)
+    ax.fill_between(grid, q25, q75, color=color, alpha=0.25, linewidth=0)
+    ax.plot(grid, q50, color=color, linewidth=2, label=f"{label}: median, IQR band")
+
+
+def finish(fig, ax, path, title, xlabel, ylabel):
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    study_dir = sys.argv[1]
+    with open(os.path.join(study_dir, "stats.json")) as f:
+        stats = json.load(f)
+    arms = [a for a in stats["arms"] if a["finished"] > 0]
+    if not arms:
+        sys.exit("study_figures.py: no finished runs in " + study_dir)
+    out = os.path.join(study_dir, "figures")
+    os.makedirs(out, exist_ok=True)
+    color = {a["name"]: COLORS[i % len(COLORS)] for i, a in enumerate(arms)}
+    seeds_of = lambda arm: [os.path.join(study_dir, r["dir"]) for r in arm["runs"] if r["finished"]]  # noqa: E731
+
+    # Fig. 3: the schedules (one line per distinct schedule).
+    fig, ax = plt.subplots(figsize=SIZE)
+    drawn = []
+    for arm in sorted(arms, key=lambda a: -a["episodes"]):
+        eps = arm["eps_schedule"]
+        if any(eps[: len(d)] == d[: len(eps)] for d in drawn):
+            continue
+        drawn.append(eps)
+        ax.plot(np.arange(len(eps)), eps, linewidth=2, label=f"{arm['name']}: eps_k over {len(eps)} episodes")
+    ax.set_ylim(0, 1)
+    finish(fig, ax, os.path.join(out, "eps_schedule.png"),
+           "Noise weight eps_k = max(eps_min, eps_start * eps_decay^k) (report Fig. 3)",
+           "training episode k (after the warm-up)", "eps_k")
+
+    for env in dict.fromkeys(a["env"] for a in arms):
+        env_arms = [a for a in arms if a["env"] == env]
+        threshold = env_arms[0]["threshold"]
+        for kind, curve, ylabel in (("training", training_curve, "episode return (with exploration noise)"),
+                                    ("testing", testing_curve, "mean noise-free test return")):
+            fig, ax = plt.subplots(figsize=SIZE)
+            for arm in env_arms:
+                band_plot(ax, [curve(d) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms))
+            ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
+            tag = REPORT_FIGURE.get((kind, env))
+            title = f"{env}: {kind} return" + (f" ({tag})" if tag else "")
+            finish(fig, ax, os.path.join(out, f"{kind}_{env}.png"), title, "training episode", ylabel)
+
+        # Performance profile: for each value tau, the fraction of runs with a final test return above tau.
+        fig, ax = plt.subplots(figsize=SIZE)
+        finals = {a["name"]: np.array([r["final_test_return"] for r in a["runs"] if r["finished"]]) for a in env_arms}
+        lo = min(v.min() for v in finals.values())
+        hi = max(v.max() for v in finals.values())
+        pad = 0.05 * max(hi - lo, 1.0)
+        taus = np.linspace(lo - pad, hi + pad, 400)
+        for arm in env_arms:
+            v = finals[arm["name"]]
+            ax.step(taus, [(v > t).mean() for t in taus], where="post", color=color[arm["name"]], linewidth=2,
+                    label=arm_label(arm, arms))
+        ax.axvline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
+        ax.set_ylim(-0.02, 1.02)
+        finish(fig, ax, os.path.join(out, f"profile_{env}.png"), f"{env}: performance profile over seeds",
+               "final test return tau", "fraction of runs with final return > tau")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+// ddpg study: a grid of training runs in parallel, then statistics and figures.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "ddpg/errors.h"
+#include "ddpg/study.h"
+
+namespace ddpg::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct StudyArgs {
+  std::string config;
+  std::string out;
+  int jobs = 0;
+  bool no_figures = false;
+  bool report_only = false;
+};
+
+std::string self_executable() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw Error("cannot find the ddpg executable (/proc/self/exe): " + ec.message());
+  return p.string();
+}
+
+// scripts/study_figures.py: installed next to the program, else in the source tree.
+std::string figures_script() {
+  const fs::path installed = fs::path(self_executable()).parent_path().parent_path() / "share/ddpg/study_figures.py";
+  std::error_code ec;
+  if (fs::exists(installed, ec)) return installed.string();
+  const fs::path source = fs::path(DDPG_SCRIPTS_DIR) / "study_figures.py";
+  if (fs::exists(source, ec)) return source.string();
+  return "";
+}
+
+// Runs the figure script; returns false (with a warning) when it cannot.
+bool make_figures(const std::string& out) {
+  const std::string script = figures_script();
+  if (script.empty()) {
+    std::cerr << "ddpg: warning: study_figures.py not found; no figures\n";
+    return false;
+  }
+  const char* env_python = std::getenv("DDPG_PYTHON");
+  const std::string python = env_python && *env_python ? env_python : DDPG_DEFAULT_PYTHON;
+  const pid_t pid = fork();
+  if (pid < 0) throw Error("cannot start the figure script");
+  if (pid == 0) {
+    execlp(python.c_str(), python.c_str(), script.c_str(), out.c_str(), static_cast<char*>(nullptr));
+    std::perror("ddpg: cannot run python for the figures");
+    _exit(127);
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::cerr << fmt::format("ddpg: warning: the figure script failed ({} {} {})\n", python, script, out);
+    return false;
+  }
+  return true;
+}
+
+std::string default_out(const Study& study) { return "runs/study-" + study.name; }
+
+int report(const Study& study, const std::string& out, bool figures) {
+  std::cout << "\n" << write_study_report(study, out);
+  std::cout << fmt::format("\nwritten: {0}/stats.md, stats.csv, stats.json, comparisons.csv, runs.csv\n", out);
+  if (figures && make_figures(out)) std::cout << fmt::format("figures: {}/figures/\n", out);
+  return 0;
+}
+
+int run_study_command(const StudyArgs& args) {
+  if (args.report_only) {
+    if (args.out.empty()) throw UsageError("study report: give the study's directory (--out DIR)");
+    const std::string spec = (fs::path(args.out) / "study.toml").string();
+    std::error_code ec;
+    if (!fs::exists(spec, ec)) throw UsageError("study report: '" + args.out + "' has no study.toml (not a study directory)");
+    return report(load_study(spec), args.out, !args.no_figures);
+  }
+  if (args.config.empty()) throw UsageError("study: --config FILE is required (for example studies/report.toml)");
+  const Study study = load_study(args.config);
+  StudyOptions options;
+  options.out = args.out.empty() ? default_out(study) : args.out;
+  options.jobs = args.jobs > 0 ? args.jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  options.program = self_executable();
+  options.interactive = isatty(STDOUT_FILENO);
+  options.stop_signal = install_stop_handlers();
+  const StudyProgress p = run_study(study, options);
+  if (p.stopped_by_signal) {
+    std::cout << fmt::format("stopped by signal {}; every run checkpointed. Continue with the same command.\n",
+                             p.stopped_by_signal);
+    return 128 + p.stopped_by_signal;
+  }
+  report(study, options.out, !args.no_figures);
+  if (p.failed > 0) {
+    std::cerr << fmt::format("ddpg: {} run(s) failed (see the logs in {}/logs); the report covers the finished "
+                             "ones. Re-run the same command to retry them.\n",
+                             p.failed, options.out);
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+std::vector<Command> add_study_commands(CLI::App& app) {
+  auto* study = app.add_subcommand(
+      "study", "run a grid of training runs (envs x noises x seeds x keys) in parallel, then statistics and figures");
+  auto args = std::make_shared<StudyArgs>();
+  study->add_option("--config", args->config, "study file (studies/report.toml)");
+  study->add_option("--out", args->out, "study directory (default runs/study-<name>)");
+  study->add_option("-j,--jobs", args->jobs, "runs at a time (default: the number of cores; each run uses 1 thread)")
+      ->check(CLI::PositiveNumber);
+  study->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
+  auto* rep = study->add_subcommand("report", "statistics and figures of a study's finished runs (no training)");
+  rep->add_option("--out,dir", args->out, "the study directory")->required();
+  rep->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
+  return {{rep,
+           [args] {
+             args->report_only = true;
+             return run_study_command(*args);
+           }},
+          {study, [args] { return run_study_command(*args); }}};
+}
+
+}  // namespace ddpg::cli

@@ -1,0 +1,237 @@
+// `ddpg study report`: seed-level statistics of a study's finished runs
+// (reference-setup.md sec. 4), as CSV, JSON and a Markdown table.
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "ddpg/errors.h"
+#include "ddpg/exploration.h"
+#include "ddpg/run_files.h"
+#include "ddpg/statistics.h"
+#include "ddpg/study.h"
+
+namespace ddpg {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Percentile bootstrap settings for every interval in the report.
+constexpr int kResamples = 10000;
+constexpr std::uint64_t kBootstrapSeed = 2015;
+
+struct RunResult {
+  const StudyRun* run = nullptr;
+  bool finished = false;
+  double final_return = 0;          // mean of the final noise-free test episodes
+  double first_success = kNever;    // training episodes until the test mean first reached the threshold
+  long long total_steps = 0;
+  double wall_seconds = 0, steps_per_second = 0;
+};
+
+// eval.csv: after_episode,total_steps,test_episode,return,length,terminated
+double first_success_episode(const fs::path& eval_csv, double threshold) {
+  std::ifstream in(eval_csv);
+  std::string line;
+  std::getline(in, line);
+  std::map<long, std::pair<double, int>> sums;  // after_episode -> (sum, count)
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string after, steps, index, ret;
+    if (!std::getline(row, after, ',') || !std::getline(row, steps, ',') || !std::getline(row, index, ',') ||
+        !std::getline(row, ret, ','))
+      continue;
+    auto& s = sums[std::stol(after)];
+    s.first += std::stod(ret);
+    s.second += 1;
+  }
+  for (const auto& [after, s] : sums)
+    if (s.first / s.second >= threshold) return static_cast<double>(after + 1);
+  return kNever;
+}
+
+RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out) {
+  RunResult r;
+  r.run = &run;
+  const fs::path dir = out / run.dir;
+  std::error_code ec;
+  if (!fs::exists(dir / "summary.json", ec)) return r;
+  nlohmann::json summary;
+  try {
+    summary = nlohmann::json::parse(read_text_file((dir / "summary.json").string()));
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(fmt::format("{}: unreadable summary.json ({})", dir.string(), e.what()));
+  }
+  r.finished = true;
+  r.final_return = summary.at("final_test_mean").get<double>();
+  r.total_steps = summary.at("total_steps").get<long long>();
+  r.wall_seconds = summary.at("wall_seconds").get<double>();
+  r.steps_per_second = summary.at("train_steps_per_second").get<double>();
+  r.first_success = first_success_episode(dir / "eval.csv", arm.success_threshold);
+  return r;
+}
+
+std::string episodes_text(double e) { return std::isinf(e) ? "never" : fmt::format("{:.0f}", e); }
+std::string ci_text(const Interval& ci, int decimals) {
+  return fmt::format("[{:.{}f}, {:.{}f}]", ci.low, decimals, ci.high, decimals);
+}
+nlohmann::json episodes_json(double e) { return std::isinf(e) ? nlohmann::json(nullptr) : nlohmann::json(e); }
+
+}  // namespace
+
+std::string write_study_report(const Study& study, const std::string& out_dir) {
+  const fs::path out(out_dir);
+  std::vector<std::vector<RunResult>> by_arm(study.arms.size());
+  for (const auto& run : study.runs)
+    by_arm[static_cast<std::size_t>(run.arm)].push_back(read_run(run, study.arms[static_cast<std::size_t>(run.arm)], out));
+
+  CsvWriter runs_csv((out / "runs.csv").string(),
+                     {"arm", "env", "noise", "seed", "episodes", "finished", "final_test_return", "success",
+                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir"});
+  CsvWriter stats_csv((out / "stats.csv").string(),
+                      {"arm", "env", "noise", "episodes", "runs", "finished", "mean", "mean_ci_low", "mean_ci_high",
+                       "iqm", "iqm_ci_low", "iqm_ci_high", "median", "min", "max", "threshold", "successes",
+                       "success_rate", "success_ci_low", "success_ci_high", "episodes_to_threshold_median",
+                       "episodes_to_threshold_q25", "episodes_to_threshold_q75", "never_reached"});
+  nlohmann::json json;
+  json["study"] = study.name;
+  json["seeds"] = study.seeds;
+  json["bootstrap"] = {{"resamples", kResamples}, {"level", 0.95}, {"seed", kBootstrapSeed}, {"method", "percentile"}};
+  json["success_interval"] = "Wilson score, 95%";
+
+  std::string md = fmt::format(
+      "Study `{}`: {} arms x {} seeds ({}). Final test return = mean of the noise-free test episodes after the "
+      "last training episode. 95% intervals: percentile bootstrap over seeds ({} resamples) for mean and IQM, "
+      "Wilson for the success rate.\n\n"
+      "| arm | episodes | runs | mean [95% CI] | IQM [95% CI] | median | min .. max | success | episodes to "
+      "threshold: median [IQR], never |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+      study.name, study.arms.size(), study.seeds.size(),
+      [&] {
+        std::string s;
+        for (auto seed : study.seeds) s += (s.empty() ? "" : ", ") + std::to_string(seed);
+        return "seeds " + s;
+      }(),
+      kResamples);
+
+  std::vector<std::vector<double>> finals(study.arms.size());
+  for (std::size_t a = 0; a < study.arms.size(); ++a) {
+    const StudyArm& arm = study.arms[a];
+    std::vector<double> firsts;
+    int successes = 0;
+    nlohmann::json runs = nlohmann::json::array();
+    for (const auto& r : by_arm[a]) {
+      runs.push_back({{"seed", r.run->seed}, {"dir", r.run->dir}, {"finished", r.finished},
+                      {"final_test_return", r.finished ? nlohmann::json(r.final_return) : nlohmann::json(nullptr)},
+                      {"first_episode_at_threshold", r.finished ? episodes_json(r.first_success) : nullptr}});
+      const bool success = r.finished && r.final_return >= arm.success_threshold;
+      runs_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(r.run->seed),
+                    std::to_string(arm.config.episodes), r.finished ? "1" : "0",
+                    r.finished ? format_number(r.final_return) : "", r.finished ? (success ? "1" : "0") : "",
+                    r.finished && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
+                    r.finished ? std::to_string(r.total_steps) : "", r.finished ? format_number(r.wall_seconds) : "",
+                    r.finished ? format_number(r.steps_per_second) : "", r.run->dir});
+      if (!r.finished) continue;
+      finals[a].push_back(r.final_return);
+      firsts.push_back(r.first_success);
+      successes += success;
+    }
+    nlohmann::json axes = nlohmann::json::object();
+    for (const auto& [k, v] : arm.axes) axes[k] = v;
+    std::vector<double> eps;
+    const EpsilonSchedule schedule{arm.config.eps_start, arm.config.eps_decay, arm.config.eps_min};
+    for (int k = 0; k < arm.config.episodes; ++k) eps.push_back(schedule(k));
+    nlohmann::json j = {{"name", arm.name},
+                        {"env", arm.config.env},
+                        {"noise", arm.config.noise},
+                        {"episodes", arm.config.episodes},
+                        {"warmup_episodes", arm.config.warmup_episodes},
+                        {"axes", axes},
+                        {"threshold", arm.success_threshold},
+                        {"eps_schedule", eps},
+                        {"runs", runs},
+                        {"finished", finals[a].size()}};
+    const std::size_t n = finals[a].size();
+    if (n == 0) {
+      md += fmt::format("| {} | {} | 0 of {} finished | | | | | | |\n", arm.name, arm.config.episodes, by_arm[a].size());
+      stats_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
+                     std::to_string(by_arm[a].size()), "0", "", "", "", "", "", "", "", "", "",
+                     format_number(arm.success_threshold), "", "", "", "", "", "", "", ""});
+      json["arms"].push_back(j);
+      continue;
+    }
+    const Summary s = summarize(finals[a]);
+    const double iqm = interquartile_mean(finals[a]);
+    const Interval mean_ci = bootstrap_ci(finals[a], mean, 0.95, kResamples, kBootstrapSeed);
+    const Interval iqm_ci = bootstrap_ci(finals[a], interquartile_mean, 0.95, kResamples, kBootstrapSeed);
+    const Interval rate_ci = wilson_interval(successes, static_cast<int>(n));
+    const double med = median(finals[a]);
+    const double e50 = median(firsts), e25 = quantile(firsts, 0.25), e75 = quantile(firsts, 0.75);
+    const long never = std::count_if(firsts.begin(), firsts.end(), [](double e) { return std::isinf(e); });
+    j["mean"] = s.mean;
+    j["mean_ci"] = {mean_ci.low, mean_ci.high};
+    j["iqm"] = iqm;
+    j["iqm_ci"] = {iqm_ci.low, iqm_ci.high};
+    j["median"] = med;
+    j["min"] = s.min;
+    j["max"] = s.max;
+    j["successes"] = successes;
+    j["success_rate"] = static_cast<double>(successes) / n;
+    j["success_ci"] = {rate_ci.low, rate_ci.high};
+    j["episodes_to_threshold"] = {{"median", episodes_json(e50)}, {"q25", episodes_json(e25)},
+                                  {"q75", episodes_json(e75)}, {"never", never}};
+    json["arms"].push_back(j);
+    stats_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
+                   std::to_string(by_arm[a].size()), std::to_string(n), format_number(s.mean),
+                   format_number(mean_ci.low), format_number(mean_ci.high), format_number(iqm),
+                   format_number(iqm_ci.low), format_number(iqm_ci.high), format_number(med), format_number(s.min),
+                   format_number(s.max), format_number(arm.success_threshold), std::to_string(successes),
+                   format_number(static_cast<double>(successes) / n), format_number(rate_ci.low),
+                   format_number(rate_ci.high), std::isinf(e50) ? "never" : format_number(e50),
+                   std::isinf(e25) ? "never" : format_number(e25), std::isinf(e75) ? "never" : format_number(e75),
+                   std::to_string(never)});
+    md += fmt::format("| {} | {} | {}{} | {:.1f} {} | {:.1f} {} | {:.1f} | {:.1f} .. {:.1f} | {}/{} ({:.0f}%, CI "
+                      "{:.0f}-{:.0f}%) at >= {:g} | {} [{}, {}], never {}/{} |\n",
+                      arm.name, arm.config.episodes, n, n < by_arm[a].size() ? fmt::format(" of {}", by_arm[a].size()) : "",
+                      s.mean, ci_text(mean_ci, 1), iqm, ci_text(iqm_ci, 1), med, s.min, s.max, successes, n,
+                      100.0 * successes / n, 100 * rate_ci.low, 100 * rate_ci.high, arm.success_threshold,
+                      episodes_text(e50), episodes_text(e25), episodes_text(e75), never, n);
+  }
+
+  // Pairs of arms on one env that differ in one config key (the episode
+  // budget aside: the report trained MountainCar Gauss for 100 episodes).
+  CsvWriter cmp_csv((out / "comparisons.csv").string(),
+                    {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b", "ci_low", "ci_high", "runs_a", "runs_b"});
+  std::string cmp_md;
+  json["comparisons"] = nlohmann::json::array();
+  for (std::size_t a = 0; a < study.arms.size(); ++a)
+    for (std::size_t b = a + 1; b < study.arms.size(); ++b) {
+      if (study.arms[a].config.env != study.arms[b].config.env || finals[a].empty() || finals[b].empty()) continue;
+      std::vector<std::string> keys;
+      for (const auto& k : differing_keys(study.arms[a].config, study.arms[b].config))
+        if (k != "episodes") keys.push_back(k);
+      if (keys.size() != 1) continue;
+      const double p = probability_of_improvement(finals[a], finals[b]);
+      const Interval ci = probability_of_improvement_ci(finals[a], finals[b], 0.95, kResamples, kBootstrapSeed);
+      const std::string& A = study.arms[a].name;
+      const std::string& B = study.arms[b].name;
+      cmp_csv.row({study.arms[a].config.env, A, B, keys[0], format_number(p), format_number(ci.low),
+                   format_number(ci.high), std::to_string(finals[a].size()), std::to_string(finals[b].size())});
+      json["comparisons"].push_back({{"env", study.arms[a].config.env}, {"arm_a", A}, {"arm_b", B},
+                                     {"differs_in", keys[0]}, {"p_a_beats_b", p}, {"ci", {ci.low, ci.high}}});
+      cmp_md += fmt::format("| {} | {} | {} | {} | {:.2f} {} |\n", study.arms[a].config.env, A, B, keys[0], p,
+                            ci_text(ci, 2));
+    }
+  if (!cmp_md.empty())
+    md += "\nP(a random run of arm A ends with a higher final test return than a random run of arm B), ties "
+          "counting half, with a 95% bootstrap interval (seeds resampled within each arm):\n\n"
+          "| env | arm A | arm B | differs in | P(A beats B) [95% CI] |\n| --- | --- | --- | --- | --- |\n" +
+          cmp_md;
+  write_text_file((out / "stats.json").string(), json.dump(2) + "\n");
+  write_text_file((out / "stats.md").string(), md);
+  return md;
+}
+
+}  // namespace ddpg

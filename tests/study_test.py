@@ -1,0 +1,217 @@
+"""`ddpg study` end to end on tiny studies: the grid becomes ordinary run
+directories, statistics and figures come out, a re-run skips finished runs,
+an interrupted study resumes to the same results, changed or bad study files
+are refused with one line."""
+import csv
+import glob
+import json
+import os
+import signal
+import subprocess
+import time
+import unittest
+
+import harness
+
+TINY = """
+name = "tiny"
+seeds = [1, 2]
+[set]
+episodes = 2
+warmup_episodes = 1
+test_every = 1
+test_episodes = 1
+[[grid]]
+env = ["Pendulum-v1", "MountainCarContinuous-v0"]
+noise = ["ou", "gauss"]
+"""
+
+# Long enough to be interrupted after its first checkpoint.
+INTERRUPTIBLE = """
+name = "stop"
+seeds = [3, 4]
+[set]
+env = "Pendulum-v1"
+episodes = 8
+warmup_episodes = 1
+checkpoint_every = 1
+test_every = 4
+test_episodes = 2
+[[grid]]
+noise = ["ou", "gauss"]
+"""
+
+ARMS = ["Pendulum-v1_ou", "Pendulum-v1_gauss", "MountainCarContinuous-v0_ou", "MountainCarContinuous-v0_gauss"]
+FIGURES = ["eps_schedule.png"] + [f"{kind}_{env}.png" for env in ("Pendulum-v1", "MountainCarContinuous-v0")
+                                  for kind in ("training", "testing", "profile")]
+
+
+def write(path, text):
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall(path):
+    """The CSV's lines without a trailing wall_s column (the only one that differs between runs)."""
+    with open(path) as f:
+        lines = f.read().splitlines()
+    if lines and lines[0].endswith(",wall_s"):
+        return [line.rsplit(",", 1)[0] for line in lines]
+    return lines
+
+
+class Study(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.spec = write(harness.tmp("tiny.toml"), TINY)
+        cls.out = harness.tmp("tiny")
+        cls.first = harness.ddpg("study", "--config", cls.spec, "--out", cls.out, "-j", "2", check=True)
+
+    def test_every_arm_and_seed_is_an_ordinary_run_directory(self):
+        for arm in ARMS:
+            for seed in (1, 2):
+                d = os.path.join(self.out, "runs", arm, f"seed{seed}")
+                with open(os.path.join(d, "summary.json")) as f:
+                    s = json.load(f)
+                self.assertEqual(s["seed"], seed)
+                self.assertEqual(s["env"], arm.rsplit("_", 1)[0])
+                self.assertEqual(s["noise"], arm.rsplit("_", 1)[1])
+                self.assertEqual(s["threads"], 1)
+                self.assertTrue(os.path.exists(os.path.join(d, "actor.pt")))
+        self.assertIn("4 arms x 2 seeds = 8 runs", self.first.stdout)
+
+    def test_statistics_agree_with_the_runs(self):
+        runs = rows(os.path.join(self.out, "runs.csv"))
+        self.assertEqual(len(runs), 8)
+        stats = {r["arm"]: r for r in rows(os.path.join(self.out, "stats.csv"))}
+        self.assertEqual(sorted(stats), sorted(ARMS))
+        for arm, s in stats.items():
+            finals = sorted(float(r["final_test_return"]) for r in runs if r["arm"] == arm)
+            self.assertEqual(int(s["finished"]), 2)
+            self.assertAlmostEqual(float(s["mean"]), sum(finals) / 2, places=9)
+            self.assertAlmostEqual(float(s["min"]), finals[0], places=9)
+            # With two seeds a bootstrap resample is {a,a}, {a,b} or {b,b}: the 95% interval spans [min, max].
+            self.assertAlmostEqual(float(s["mean_ci_low"]), finals[0], places=9)
+            self.assertAlmostEqual(float(s["mean_ci_high"]), finals[1], places=9)
+            threshold = -200 if arm.startswith("Pendulum") else 90
+            self.assertEqual(float(s["threshold"]), threshold)
+            self.assertEqual(int(s["successes"]), sum(f >= threshold for f in finals))
+        comparisons = rows(os.path.join(self.out, "comparisons.csv"))
+        self.assertEqual([(c["arm_a"], c["arm_b"], c["differs_in"]) for c in comparisons],
+                         [("Pendulum-v1_ou", "Pendulum-v1_gauss", "noise"),
+                          ("MountainCarContinuous-v0_ou", "MountainCarContinuous-v0_gauss", "noise")])
+        for c in comparisons:
+            a = [float(r["final_test_return"]) for r in runs if r["arm"] == c["arm_a"]]
+            b = [float(r["final_test_return"]) for r in runs if r["arm"] == c["arm_b"]]
+            p = sum((x > y) + 0.5 * (x == y) for x in a for y in b) / 4
+            self.assertAlmostEqual(float(c["p_a_beats_b"]), p, places=12)
+        with open(os.path.join(self.out, "stats.md")) as f:
+            md = f.read()
+        self.assertIn("| Pendulum-v1_ou | 2 | 2 |", md)
+        self.assertIn("P(A beats B)", md)
+
+    def test_figures_are_png_files_of_the_expected_size_with_content(self):
+        from PIL import Image
+        for name in FIGURES:
+            path = os.path.join(self.out, "figures", name)
+            with Image.open(path) as im:
+                self.assertEqual(im.format, "PNG", name)
+                self.assertEqual(im.size, (800, 500), name)
+                colors = im.convert("RGB").getcolors(maxcolors=1 << 20)
+                self.assertGreater(len(colors), 50, f"{name} looks blank")
+
+    def test_a_rerun_skips_finished_runs_and_changes_nothing(self):
+        summary = os.path.join(self.out, "runs", ARMS[0], "seed1", "summary.json")
+        before = os.stat(summary).st_mtime_ns
+        r = harness.ddpg("study", "--config", self.spec, "--out", self.out, "--no-figures", check=True)
+        self.assertIn("8 finished already, 0 to run", r.stdout)
+        self.assertEqual(os.stat(summary).st_mtime_ns, before)
+
+    def test_report_alone_reads_the_study_directory(self):
+        r = harness.ddpg("study", "report", self.out, "--no-figures", check=True)
+        self.assertIn("Pendulum-v1_gauss", r.stdout)
+        bad = harness.ddpg("study", "report", harness.ARGS.tmp)
+        self.assertEqual(bad.returncode, 2)
+        self.assertIn("no study.toml", bad.stderr)
+
+    def test_a_changed_study_is_refused_naming_the_key(self):
+        changed = write(harness.tmp("changed.toml"), TINY.replace("test_episodes = 1", "test_episodes = 1\ngamma = 0.99"))
+        r = harness.ddpg("study", "--config", changed, "--out", self.out, "--no-figures")
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("different 'gamma'", r.stderr)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1)
+
+
+class Interrupt(unittest.TestCase):
+    def test_sigint_checkpoints_every_run_and_a_rerun_resumes_to_the_same_results(self):
+        spec = write(harness.tmp("stop.toml"), INTERRUPTIBLE)
+        straight = harness.tmp("straight")
+        harness.ddpg("study", "--config", spec, "--out", straight, "-j", "2", "--no-figures", check=True)
+
+        out = harness.tmp("stopped")
+        p = subprocess.Popen([harness.ARGS.ddpg, "study", "--config", spec, "--out", out, "-j", "2", "--no-figures"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        t0 = time.time()
+        while len(glob.glob(os.path.join(out, "runs", "*", "*", "checkpoints", "*.pt.json"))) < 2:
+            self.assertIsNone(p.poll(), "the study ended before it could be interrupted")
+            self.assertLess(time.time() - t0, 120)
+            time.sleep(0.05)
+        # A second study on the same directory is refused while this one runs.
+        busy = harness.ddpg("study", "--config", spec, "--out", out, "--no-figures")
+        self.assertEqual(busy.returncode, 1)
+        self.assertIn("in use by another ddpg process", busy.stderr)
+        p.send_signal(signal.SIGINT)
+        stdout, _ = p.communicate(timeout=120)
+        self.assertEqual(p.returncode, 130, stdout)
+        self.assertIn("Continue with the same command", stdout)
+        unfinished = [d for d in glob.glob(os.path.join(out, "runs", "*", "*"))
+                      if not os.path.exists(os.path.join(d, "summary.json"))]
+        self.assertTrue(unfinished, "every run had finished: nothing was interrupted")
+
+        r = harness.ddpg("study", "--config", spec, "--out", out, "-j", "2", "--no-figures", check=True)
+        self.assertIn("resume", r.stdout)
+        for arm in ("Pendulum-v1_ou", "Pendulum-v1_gauss"):
+            for seed in (3, 4):
+                a = os.path.join(straight, "runs", arm, f"seed{seed}")
+                b = os.path.join(out, "runs", arm, f"seed{seed}")
+                for name in ("episodes.csv", "eval.csv"):
+                    self.assertEqual(without_wall(os.path.join(a, name)), without_wall(os.path.join(b, name)),
+                                     f"{arm} seed {seed} {name}")
+
+
+class BadStudyFiles(unittest.TestCase):
+    CASES = [
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\nbogus = 1\n", "unknown key 'bogus'"),
+        ("seeds = [1, 1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "lists 1 twice"),
+        ("seeds = []\n[[grid]]\nenv = 'Pendulum-v1'\n", "'seeds' must be a non-empty list"),
+        ("seeds = [1]\n", "at least one [[grid]]"),
+        ("seeds = [1]\n[[grid]]\nenv = ['Pendulum-v1', 'Foo-v0']\n", "Foo-v0"),
+        ("seeds = [1]\n[[grid]]\ngama = [0.9, 0.99]\n", "gama"),
+        ("seeds = [1]\n[[grid]]\nseed = [1, 2]\n", "'seed' cannot be a grid key"),
+        ("seeds = [1]\n[[grid]]\nnoise = ['ou', 'ou']\n", "appears twice"),
+        ("seeds = [1\n", "line"),
+        ("name = 'bad'\nextra = 2\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "unknown key 'extra'"),
+    ]
+
+    def test_each_bad_file_gives_one_line_and_exit_2(self):
+        for i, (text, needle) in enumerate(self.CASES):
+            path = write(harness.tmp(f"bad{i}.toml"), text)
+            r = harness.ddpg("study", "--config", path, "--out", harness.tmp(f"bad{i}"))
+            self.assertEqual(r.returncode, 2, (text, r.stdout, r.stderr))
+            self.assertIn(needle, r.stderr, text)
+            self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+            self.assertFalse(os.path.exists(os.path.join(harness.ARGS.tmp, f"bad{i}", "runs")))
+        missing = harness.ddpg("study", "--config", harness.tmp("nope.toml"))
+        self.assertEqual(missing.returncode, 2)
+        self.assertIn("study file", missing.stderr)
+        self.assertEqual(harness.ddpg("study").returncode, 2)
+
+
+if __name__ == "__main__":
+    harness.main()
