@@ -36,17 +36,31 @@ DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t act
   // Targets only ever enter under no_grad.
   for (auto& p : actor_target->parameters()) p.set_requires_grad(false);
   for (auto& p : critic_target->parameters()) p.set_requires_grad(false);
+  flatten_networks();
 
-  actor_optimizer = std::make_unique<torch::optim::Adam>(actor->parameters(),
+  // Adam over each network's one flat tensor: the same per-element update as
+  // over its six tensors, in 1/6 of the ops (BENCHMARKS.md, speed notes).
+  actor_optimizer = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{flat_.actor},
                                                          torch::optim::AdamOptions(config.actor_lr));
   critic_optimizer = std::make_unique<torch::optim::Adam>(
-      critic->parameters(), torch::optim::AdamOptions(config.critic_lr).weight_decay(config.critic_weight_decay));
+      std::vector<torch::Tensor>{flat_.critic},
+      torch::optim::AdamOptions(config.critic_lr).weight_decay(config.critic_weight_decay));
 
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
   critic_loss_sum_ = torch::zeros({}, f);
   actor_loss_sum_ = torch::zeros({}, f);
   q_sum_ = torch::zeros({}, f);
   act_input_ = torch::zeros({1, observation_size}, f);
+}
+
+void DDPG::flatten_networks() {
+  flatten_parameters(*actor, flat_.actor, &flat_.actor_grad);
+  flatten_parameters(*critic, flat_.critic, &flat_.critic_grad);
+  flatten_parameters(*actor_target, flat_.actor_target);
+  flatten_parameters(*critic_target, flat_.critic_target);
+  // Adam reads each flat tensor's .grad: the buffer the layers' .grad views share.
+  flat_.actor.mutable_grad() = flat_.actor_grad;
+  flat_.critic.mutable_grad() = flat_.critic_grad;
 }
 
 void DDPG::act(const float* observation, float* action) {
@@ -74,7 +88,7 @@ void DDPG::update(const Batch& b) {
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
   const auto q = critic->forward(b.states, b.actions);
   const auto critic_loss = torch::mse_loss(q, y);
-  critic_optimizer->zero_grad();
+  flat_.critic_grad.zero_();
   critic_loss.backward();
   critic_optimizer->step();
 
@@ -84,14 +98,14 @@ void DDPG::update(const Batch& b) {
   // discards them, so skipping them changes nothing and saves ~8% of an update.
   set_requires_grad(*critic, false);
   const auto actor_loss = -critic->forward(b.states, actor->forward(b.states)).mean();
-  actor_optimizer->zero_grad();
+  flat_.actor_grad.zero_();
   actor_loss.backward();
   actor_optimizer->step();
   set_requires_grad(*critic, true);
 
   // Update the target networks
-  soft_update(*actor_target, *actor, config_.tau);
-  soft_update(*critic_target, *critic, config_.tau);
+  soft_update(flat_.actor_target, flat_.actor, config_.tau);
+  soft_update(flat_.critic_target, flat_.critic, config_.tau);
 
   {
     torch::NoGradGuard no_grad;
@@ -134,8 +148,7 @@ void DDPG::set_update_stats_state(const torch::Tensor& state) {
   updates_since_stats_ = static_cast<std::int64_t>(s[3].item<double>());
 }
 
-void DDPG::save(const std::string& path) const {
-  torch::serialize::OutputArchive archive;
+void DDPG::save_networks(torch::serialize::OutputArchive& archive) const {
   const std::pair<const char*, const torch::nn::Module*> nets[] = {
       {"actor", actor.get()}, {"actor_target", actor_target.get()},
       {"critic", critic.get()}, {"critic_target", critic_target.get()}};
@@ -144,6 +157,23 @@ void DDPG::save(const std::string& path) const {
     net->save(sub);
     archive.write(name, sub);
   }
+}
+
+void DDPG::load_networks(torch::serialize::InputArchive& archive) {
+  const std::pair<const char*, torch::nn::Module*> nets[] = {
+      {"actor", actor.get()}, {"actor_target", actor_target.get()},
+      {"critic", critic.get()}, {"critic_target", critic_target.get()}};
+  for (const auto& [name, net] : nets) {
+    torch::serialize::InputArchive sub;
+    archive.read(name, sub);
+    net->load(sub);
+  }
+  flatten_networks();  // Module::load gave the parameters new storage
+}
+
+void DDPG::save(const std::string& path) const {
+  torch::serialize::OutputArchive archive;
+  save_networks(archive);
   archive.save_to(path);
 }
 
@@ -151,14 +181,7 @@ void DDPG::load(const std::string& path) {
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path, device_);
-    const std::pair<const char*, torch::nn::Module*> nets[] = {
-        {"actor", actor.get()}, {"actor_target", actor_target.get()},
-        {"critic", critic.get()}, {"critic_target", critic_target.get()}};
-    for (const auto& [name, net] : nets) {
-      torch::serialize::InputArchive sub;
-      archive.read(name, sub);
-      net->load(sub);
-    }
+    load_networks(archive);
   } catch (const c10::Error& e) {
     throw Error("cannot load networks from '" + path + "': " + e.what_without_backtrace());
   }

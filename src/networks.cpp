@@ -60,6 +60,31 @@ void soft_update(torch::nn::Module& target, const torch::nn::Module& source, dou
   at::_foreach_add_(t, s, tau);
 }
 
+void soft_update(torch::Tensor& target, const torch::Tensor& source, double tau) {
+  torch::NoGradGuard no_grad;
+  target.mul_(1.0 - tau);
+  target.add_(source, tau);
+}
+
+void flatten_parameters(torch::nn::Module& net, torch::Tensor& values, torch::Tensor* grads) {
+  torch::NoGradGuard no_grad;
+  auto params = net.parameters();
+  TORCH_CHECK(!params.empty(), "flatten_parameters: the network has no parameters");
+  std::int64_t n = 0;
+  for (const auto& p : params) n += p.numel();
+  const auto options = params.front().options();
+  if (!values.defined() || values.numel() != n) values = torch::empty({n}, options);
+  if (grads && (!grads->defined() || grads->numel() != n)) *grads = torch::zeros({n}, options);
+  std::int64_t offset = 0;
+  for (auto& p : params) {
+    auto slice = values.narrow(0, offset, p.numel());
+    slice.copy_(p.reshape({-1}));
+    p.set_data(slice.view(p.sizes()));
+    if (grads) p.mutable_grad() = grads->narrow(0, offset, p.numel()).view(p.sizes());
+    offset += p.numel();
+  }
+}
+
 void hard_update(torch::nn::Module& target, const torch::nn::Module& source) {
   torch::NoGradGuard no_grad;
   auto t = target.parameters();

@@ -359,7 +359,7 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
     }
     const double rate = done_now / std::max(elapsed(), 1e-9);
     const std::string line =
-        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA {} (at most)", progress.done, running.size(),
+        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress.done, running.size(),
                     queue.size() - next, progress.failed ? fmt::format(", {} FAILED", progress.failed) : "",
                     duration_text(elapsed()), done_now > 0 ? duration_text(remaining / rate) : std::string("?"));
     if (options.interactive) std::cout << '\r' << line << "\033[K" << (newline ? "\n" : "") << std::flush;

@@ -342,14 +342,7 @@ void Trainer::save_checkpoint() {
   auto write = [&](const std::string& tmp) {
     torch::serialize::OutputArchive archive;
     archive.write("state_json", c10::IValue(state.dump()));
-    const std::pair<const char*, torch::nn::Module*> nets[] = {
-        {"actor", agent_.actor.get()}, {"actor_target", agent_.actor_target.get()},
-        {"critic", agent_.critic.get()}, {"critic_target", agent_.critic_target.get()}};
-    for (const auto& [name, net] : nets) {
-      torch::serialize::OutputArchive sub;
-      net->save(sub);
-      archive.write(name, sub);
-    }
+    agent_.save_networks(archive);
     torch::serialize::OutputArchive actor_opt, critic_opt;
     agent_.actor_optimizer->save(actor_opt);
     agent_.critic_optimizer->save(critic_opt);
@@ -381,14 +374,7 @@ void Trainer::load_checkpoint(const std::string& file) {
     c10::IValue json;
     archive.read("state_json", json);
     state = nlohmann::json::parse(json.toStringRef());
-    const std::pair<const char*, torch::nn::Module*> nets[] = {
-        {"actor", agent_.actor.get()}, {"actor_target", agent_.actor_target.get()},
-        {"critic", agent_.critic.get()}, {"critic_target", agent_.critic_target.get()}};
-    for (const auto& [name, net] : nets) {
-      torch::serialize::InputArchive sub;
-      archive.read(name, sub);
-      net->load(sub);
-    }
+    agent_.load_networks(archive);
     torch::serialize::InputArchive actor_opt, critic_opt, replay;
     archive.read("actor_optimizer", actor_opt);
     archive.read("critic_optimizer", critic_opt);

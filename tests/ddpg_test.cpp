@@ -124,6 +124,14 @@ TEST(DDPG, SaveAndLoadRestoresAllFourNetworks) {
     ASSERT_EQ(p.size(), q.size());
     for (std::size_t i = 0; i < p.size(); ++i) EXPECT_TRUE(torch::equal(p[i], q[i]));
   }
+  // Loading re-points the layers at the flat tensors the optimizers update:
+  // an update after load must move the loaded networks (and soft-update their targets).
+  const Batch batch = random_batch(32, 3, 1);
+  const auto critic_before = b.critic->linear2->weight.detach().clone();
+  const auto target_before = b.actor_target->linear1->weight.detach().clone();
+  b.update(batch);
+  EXPECT_FALSE(torch::equal(b.critic->linear2->weight, critic_before));
+  EXPECT_FALSE(torch::equal(b.actor_target->linear1->weight, target_before));
 }
 
 TEST(DDPG, ActMatchesActorForward) {

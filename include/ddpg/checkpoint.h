@@ -12,7 +12,8 @@
 
 namespace ddpg {
 
-inline constexpr int kCheckpointFormatVersion = 1;
+// 2: Adam state is per network (one flat parameter tensor), no longer per tensor.
+inline constexpr int kCheckpointFormatVersion = 2;
 
 std::uint64_t fnv1a64_file(const std::string& path);
 // Writes through `write(temporary_path)`, fsyncs, renames to `path`, fsyncs the directory.

@@ -6,6 +6,7 @@
 #include <string>
 
 #include <torch/optim/adam.h>
+#include <torch/serialize/archive.h>
 
 #include "ddpg/config.h"
 #include "ddpg/networks.h"
@@ -45,15 +46,26 @@ class DDPG {
   // All four networks in one file; load() restores them into this agent.
   void save(const std::string& path) const;
   void load(const std::string& path);
+  // The same into / from an archive (checkpoints hold them beside other state).
+  void save_networks(torch::serialize::OutputArchive& archive) const;
+  void load_networks(torch::serialize::InputArchive& archive);
 
   const Config& config() const { return config_; }
   torch::Device device() const { return device_; }
 
   Actor actor{nullptr}, actor_target{nullptr};
   Critic critic{nullptr}, critic_target{nullptr};
+  // Each over one flat tensor holding all of its network's parameters.
   std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
 
  private:
+  void flatten_networks();
+
+  // Every network's parameters live in one contiguous tensor (flatten_parameters);
+  // the trained networks' gradients too.
+  struct {
+    torch::Tensor actor, actor_grad, critic, critic_grad, actor_target, critic_target;
+  } flat_;
   Config config_;
   std::int64_t observation_size_, action_size_;
   torch::Device device_;

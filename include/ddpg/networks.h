@@ -39,7 +39,17 @@ TORCH_MODULE(Critic);
 
 // theta' <- tau * theta + (1 - tau) * theta', parameter by parameter.
 void soft_update(torch::nn::Module& target, const torch::nn::Module& source, double tau);
+// The same on flat parameter tensors (flatten_parameters): two ops in all.
+void soft_update(torch::Tensor& target, const torch::Tensor& source, double tau);
 // theta' <- theta (targets start as copies).
 void hard_update(torch::nn::Module& target, const torch::nn::Module& source);
+
+// Makes every parameter of `net` a view into one contiguous tensor `values`
+// (and, given `grads`, every .grad a view into one contiguous `grads`), so
+// that Adam and the soft update cost a handful of ops per network instead of a
+// handful per tensor. The arithmetic per element is unchanged. Call it again
+// after anything replaces the parameters' storage (Module::load does): it
+// copies the current values back into `values`, which keeps its identity.
+void flatten_parameters(torch::nn::Module& net, torch::Tensor& values, torch::Tensor* grads = nullptr);
 
 }  // namespace ddpg
