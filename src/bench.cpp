@@ -2,11 +2,13 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 
 #include <fmt/format.h>
 #include <torch/cuda.h>
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 #include "ddpg/build_info.h"
@@ -42,6 +44,23 @@ double time_per_call(double seconds, Fn&& fn, const torch::Device& device = torc
     elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
   }
   return elapsed / static_cast<double>(calls);
+}
+
+std::atomic<long long> aten_calls{0};
+
+// ATen operator calls per call of fn: every op the dispatcher records
+// (RecordFunction, FUNCTION scope), ops called inside other ops included.
+template <typename Fn>
+double aten_calls_per_call(Fn&& fn, int calls = 20) {
+  aten_calls = 0;
+  const auto handle = at::addGlobalCallback(
+      at::RecordFunctionCallback([](const at::RecordFunction&) -> std::unique_ptr<at::ObserverContext> {
+        ++aten_calls;
+        return nullptr;
+      }).scopes({at::RecordScope::FUNCTION}));
+  for (int i = 0; i < calls; ++i) fn();
+  at::removeCallback(handle);
+  return static_cast<double>(aten_calls.load()) / calls;
 }
 
 }  // namespace
@@ -85,12 +104,17 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
     rows.push_back({fmt::format("update, batch {}", batch), t * 1e3, "ms",
                     "sample + critic + actor + soft updates on " + device.str()});
+    if (batch == 256)
+      rows.push_back({"ATen calls per update", aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }),
+                      "calls", "recorded operator calls, nested ones included, sampling included"});
     if (batch == 256) {
       const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
       rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + index_select"});
       std::vector<float> mu(1);
       const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
       rows.push_back({"actor forward, 1 observation", ta * 1e6, "us", "DDPG::act (LibTorch eager) on " + device.str()});
+      rows.push_back({"ATen calls per actor forward", aten_calls_per_call([&] { agent.act(s.data(), mu.data()); }),
+                      "calls", "recorded operator calls, nested ones included"});
     }
   }
 

@@ -6,11 +6,6 @@
 
 namespace ddpg {
 
-namespace {
-void set_requires_grad(torch::nn::Module& net, bool on) {
-  for (auto& p : net.parameters()) p.set_requires_grad(on);
-}
-}  // namespace
 
 torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
                             const torch::Tensor& next_q, double gamma, bool mask_terminals) {
@@ -53,6 +48,18 @@ DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t act
   act_input_ = torch::zeros({1, observation_size}, f);
 }
 
+const torch::Tensor& DDPG::one() {
+  if (!tape_.one.defined()) tape_.one = torch::ones({}, flat_.actor.options());
+  return tape_.one;
+}
+
+// d(-mean(q))/dq for n values, as autograd's MeanBackward computes it: (-1) / n.
+const torch::Tensor& DDPG::minus_mean_grad(std::int64_t n) {
+  if (!tape_.minus_mean.defined() || tape_.minus_mean.size(0) != n)
+    tape_.minus_mean = (-one()).expand({n, 1}) / n;
+  return tape_.minus_mean;
+}
+
 void DDPG::flatten_networks() {
   flatten_parameters(*actor, flat_.actor, &flat_.actor_grad);
   flatten_parameters(*critic, flat_.critic, &flat_.critic_grad);
@@ -77,42 +84,43 @@ void DDPG::act(const float* observation, float* action) {
 }
 
 void DDPG::update(const Batch& b) {
+  // No autograd graph: each network's backward pass is written out in
+  // networks.cpp with the kernels autograd would call, so the gradients are
+  // the same bits, in a fifth of the ATen calls (BENCHMARKS.md, speed notes).
+  torch::NoGradGuard no_grad;
+
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
-  torch::Tensor y;
-  {
-    torch::NoGradGuard no_grad;
-    const auto next_q = critic_target->forward(b.next_states, actor_target->forward(b.next_states));
-    y = td_target(b.rewards, b.terminals, next_q, config_.gamma, config_.mask_terminals);
-  }
+  actor_target->forward(b.next_states, tape_.next_actor);
+  critic_target->forward(b.next_states, tape_.next_actor.action, tape_.next_critic);
+  const auto y = td_target(b.rewards, b.terminals, tape_.next_critic.q, config_.gamma, config_.mask_terminals);
 
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
-  const auto q = critic->forward(b.states, b.actions);
+  critic->forward(b.states, b.actions, tape_.critic);
+  const auto& q = tape_.critic.q;
   const auto critic_loss = torch::mse_loss(q, y);
-  flat_.critic_grad.zero_();
-  critic_loss.backward();
+  critic->backward(tape_.critic, at::mse_loss_backward(one(), q, y, at::Reduction::Mean), /*weight_grads=*/true,
+                   /*action_grad=*/false);
   critic_optimizer->step();
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
-  // against the just-updated critic. The critic's weights are frozen meanwhile:
-  // the reference computes their gradients here too, but its next zero_grad
-  // discards them, so skipping them changes nothing and saves ~8% of an update.
-  set_requires_grad(*critic, false);
-  const auto actor_loss = -critic->forward(b.states, actor->forward(b.states)).mean();
-  flat_.actor_grad.zero_();
-  actor_loss.backward();
+  // against the just-updated critic, chaining dQ/da into the actor. The
+  // critic's weights get no gradient here: the reference computes them, but
+  // its next zero_grad discards them.
+  actor->forward(b.states, tape_.actor);
+  critic->forward(b.states, tape_.actor.action, tape_.actor_critic);
+  const auto actor_loss = -tape_.actor_critic.q.mean();
+  const auto d_action = critic->backward(tape_.actor_critic, minus_mean_grad(q.size(0)), /*weight_grads=*/false,
+                                         /*action_grad=*/true);
+  actor->backward(b.states, tape_.actor, d_action);
   actor_optimizer->step();
-  set_requires_grad(*critic, true);
 
   // Update the target networks
   soft_update(flat_.actor_target, flat_.actor, config_.tau);
   soft_update(flat_.critic_target, flat_.critic, config_.tau);
 
-  {
-    torch::NoGradGuard no_grad;
-    critic_loss_sum_.add_(critic_loss.detach());
-    actor_loss_sum_.add_(actor_loss.detach());
-    q_sum_.add_(q.detach().mean());
-  }
+  critic_loss_sum_.add_(critic_loss);
+  actor_loss_sum_.add_(actor_loss);
+  q_sum_.add_(q.mean());
   ++updates_since_stats_;
 }
 

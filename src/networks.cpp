@@ -12,6 +12,27 @@ void init_final_layer(torch::nn::Linear& layer, double bound) {
   layer->bias.uniform_(-bound, bound);
 }
 
+// A [rows, cols] buffer, reallocated only when its shape changes.
+torch::Tensor& sized(torch::Tensor& t, std::int64_t rows, std::int64_t cols, const torch::Tensor& like) {
+  if (!t.defined() || t.size(0) != rows || t.size(1) != cols || t.device() != like.device())
+    t = torch::empty({rows, cols}, like.options());
+  return t;
+}
+
+// y = x W^T + b into y, as torch::nn::Linear computes it (addmm).
+void linear_forward(const torch::nn::Linear& l, const torch::Tensor& x, torch::Tensor& y) {
+  at::addmm_out(sized(y, x.size(0), l->weight.size(0), x), l->bias, x, l->weight.t());
+}
+
+// The gradients of y = x W^T + b for dL/dy = dy, computed as autograd's
+// addmm backward does (mm_mat2_backward for W, sum_to for b), written
+// straight into the parameters' .grad views.
+void linear_weight_grads(torch::nn::Linear& l, const torch::Tensor& x, const torch::Tensor& dy) {
+  at::mm_out(l->weight.mutable_grad(), dy.t(), x);
+  auto bias_grad = l->bias.mutable_grad().view({1, -1});
+  at::sum_out(bias_grad, dy, {0}, /*keepdim=*/true);
+}
+
 }  // namespace
 
 ActorImpl::ActorImpl(std::int64_t observation_size, std::int64_t action_size,
@@ -26,6 +47,24 @@ torch::Tensor ActorImpl::forward(const torch::Tensor& state) {
   auto y = torch::relu(linear1(state));
   y = torch::relu(linear2(y));
   return torch::tanh(linear3(y));
+}
+
+void ActorImpl::forward(const torch::Tensor& state, ActorActivations& a) {
+  linear_forward(linear1, state, a.h1);
+  a.h1.relu_();
+  linear_forward(linear2, a.h1, a.h2);
+  a.h2.relu_();
+  linear_forward(linear3, a.h2, a.action);
+  a.action.tanh_();
+}
+
+void ActorImpl::backward(const torch::Tensor& state, const ActorActivations& a, const torch::Tensor& d_action) {
+  const auto d3 = at::tanh_backward(d_action, a.action);
+  linear_weight_grads(linear3, a.h2, d3);
+  const auto d2 = at::threshold_backward(d3.mm(linear3->weight), a.h2, 0);
+  linear_weight_grads(linear2, a.h1, d2);
+  const auto d1 = at::threshold_backward(d2.mm(linear2->weight), a.h1, 0);
+  linear_weight_grads(linear1, state, d1);
 }
 
 CriticImpl::CriticImpl(std::int64_t observation_size, std::int64_t action_size,
@@ -48,6 +87,49 @@ torch::Tensor CriticImpl::forward(const torch::Tensor& state, const torch::Tenso
   auto x = torch::relu(linear1(state));
   x = torch::relu(linear2(torch::cat({x, action}, 1)));
   return linear3(x);
+}
+
+void CriticImpl::forward(const torch::Tensor& state, const torch::Tensor& action, CriticActivations& a) {
+  a.action_size = action.size(1);
+  if (action_layer == 1) {
+    at::cat_out(sized(a.x1, state.size(0), state.size(1) + action.size(1), state), {state, action}, 1);
+    linear_forward(linear1, a.x1, a.h1);
+    a.h1.relu_();
+    a.x2 = a.h1;
+  } else {
+    a.x1 = state;
+    linear_forward(linear1, state, a.h1);
+    a.h1.relu_();
+    at::cat_out(sized(a.x2, state.size(0), a.h1.size(1) + action.size(1), state), {a.h1, action}, 1);
+  }
+  linear_forward(linear2, a.x2, a.h2);
+  a.h2.relu_();
+  linear_forward(linear3, a.h2, a.q);
+}
+
+torch::Tensor CriticImpl::backward(const CriticActivations& a, const torch::Tensor& d_q, bool weight_grads,
+                                   bool action_grad) {
+  // The action's columns of the input where it joins: cat(state, action) or cat(h1, action).
+  auto action_part = [&](const torch::Tensor& d_input) {
+    return d_input.narrow(1, d_input.size(1) - a.action_size, a.action_size);
+  };
+  // Q = linear3(h2), h2 = relu(linear2(x2))
+  if (weight_grads) linear_weight_grads(linear3, a.h2, d_q);
+  const auto d2 = at::threshold_backward(d_q.mm(linear3->weight), a.h2, 0);
+  if (weight_grads) linear_weight_grads(linear2, a.x2, d2);
+  const auto dx2 = d2.mm(linear2->weight);
+  torch::Tensor d_action;
+  if (action_layer == 2) {
+    if (action_grad) d_action = action_part(dx2);
+    if (!weight_grads) return d_action;
+  } else if (!weight_grads && !action_grad) {
+    return d_action;
+  }
+  // h1 = relu(linear1(x1)); x2 is h1, or cat(h1, action)
+  const auto d1 = at::threshold_backward(action_layer == 1 ? dx2 : dx2.narrow(1, 0, a.h1.size(1)), a.h1, 0);
+  if (weight_grads) linear_weight_grads(linear1, a.x1, d1);
+  if (action_layer == 1 && action_grad) d_action = action_part(d1.mm(linear1->weight));
+  return d_action;
 }
 
 void soft_update(torch::nn::Module& target, const torch::nn::Module& source, double tau) {

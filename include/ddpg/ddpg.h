@@ -60,6 +60,15 @@ class DDPG {
 
  private:
   void flatten_networks();
+  const torch::Tensor& one();
+  const torch::Tensor& minus_mean_grad(std::int64_t n);
+
+  // The update's activations, kept from each forward pass for its backward pass.
+  struct {
+    ActorActivations next_actor, actor;
+    CriticActivations next_critic, critic, actor_critic;
+    torch::Tensor one, minus_mean;
+  } tape_;
 
   // Every network's parameters live in one contiguous tensor (flatten_parameters);
   // the trained networks' gradients too.

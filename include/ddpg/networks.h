@@ -10,6 +10,16 @@
 
 namespace ddpg {
 
+// What a training forward pass keeps for its backward pass, in buffers reused
+// from update to update (reallocated only when the batch size changes).
+struct ActorActivations {
+  torch::Tensor h1, h2, action;  // relu(linear1), relu(linear2), tanh(linear3)
+};
+struct CriticActivations {
+  torch::Tensor x1, h1, x2, h2, q;  // inputs of linear1 and linear2 (the cat, where the action joins), relu outputs, Q
+  std::int64_t action_size = 0;
+};
+
 // Linear(obs, h1) - ReLU - Linear(h1, h2) - ReLU - Linear(h2, act) - tanh.
 // Output in [-1, 1]; the trainer decides whether to scale it to the env bounds.
 struct ActorImpl : torch::nn::Module {
@@ -18,6 +28,12 @@ struct ActorImpl : torch::nn::Module {
   ActorImpl(std::int64_t observation_size, std::int64_t action_size,
             std::vector<std::int64_t> hidden = {256, 64}, double final_layer_init = 0.0);
   torch::Tensor forward(const torch::Tensor& state);
+
+  // The update's own forward and backward pass (no autograd graph): the same
+  // ATen kernels autograd would call, into preallocated buffers. backward()
+  // overwrites every parameter's .grad with dL/dtheta for dL/d(action) = d_action.
+  void forward(const torch::Tensor& state, ActorActivations& a);
+  void backward(const torch::Tensor& state, const ActorActivations& a, const torch::Tensor& d_action);
 
   torch::nn::Linear linear1{nullptr}, linear2{nullptr}, linear3{nullptr};
 };
@@ -31,6 +47,11 @@ struct CriticImpl : torch::nn::Module {
              std::vector<std::int64_t> hidden = {256, 64}, int action_layer = 1,
              double final_layer_init = 0.0);
   torch::Tensor forward(const torch::Tensor& state, const torch::Tensor& action);
+
+  // As the actor's. backward() takes dL/dQ; with `weight_grads` it overwrites
+  // every parameter's .grad, and it returns dL/d(action) (a view) when `action_grad`.
+  void forward(const torch::Tensor& state, const torch::Tensor& action, CriticActivations& a);
+  torch::Tensor backward(const CriticActivations& a, const torch::Tensor& d_q, bool weight_grads, bool action_grad);
 
   torch::nn::Linear linear1{nullptr}, linear2{nullptr}, linear3{nullptr};
   int action_layer;
