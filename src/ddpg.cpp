@@ -71,16 +71,18 @@ void DDPG::flatten_networks() {
 }
 
 void DDPG::act(const float* observation, float* action) {
+  // The training forward pass into reused buffers: no allocation per step.
   torch::NoGradGuard no_grad;
   const auto obs = torch::from_blob(const_cast<float*>(observation), {1, observation_size_}, torch::kFloat32);
-  torch::Tensor mu;
   if (device_.is_cpu()) {
-    mu = actor->forward(obs);
-  } else {
-    act_input_.copy_(obs);
-    mu = actor->forward(act_input_).to(torch::kCPU);
+    actor->forward(obs, tape_.acting);
+    std::copy_n(tape_.acting.action.data_ptr<float>(), action_size_, action);
+    return;
   }
-  std::copy(mu.data_ptr<float>(), mu.data_ptr<float>() + action_size_, action);
+  act_input_.copy_(obs);
+  actor->forward(act_input_, tape_.acting);
+  const auto mu = tape_.acting.action.to(torch::kCPU);
+  std::copy_n(mu.data_ptr<float>(), action_size_, action);
 }
 
 void DDPG::update(const Batch& b) {

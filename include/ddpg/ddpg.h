@@ -65,7 +65,7 @@ class DDPG {
 
   // The update's activations, kept from each forward pass for its backward pass.
   struct {
-    ActorActivations next_actor, actor;
+    ActorActivations next_actor, actor, acting;
     CriticActivations next_critic, critic, actor_critic;
     torch::Tensor one, minus_mean;
   } tape_;
