@@ -12,7 +12,7 @@ shift || true
 
 packages=(build-essential cmake ninja-build git libtorch-dev libopenblas0-pthread libfmt-dev libgtest-dev
           libgmock-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev python3 python3-numpy python3-torch
-          pkg-config libcairo2-dev libgif-dev fonts-dejavu-core python3-pil)
+          pkg-config libcairo2-dev libgif-dev fonts-dejavu-core python3-pil python3-matplotlib)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
