@@ -116,7 +116,13 @@ def main():
         if any(eps[: len(d)] == d[: len(eps)] for d in drawn):
             continue
         drawn.append(eps)
-        ax.plot(np.arange(len(eps)), eps, linewidth=2, label=f"{arm['name']}: eps_k over {len(eps)} episodes")
+        p = arm["eps"]
+        ax.plot(np.arange(len(eps)), eps, linewidth=2,
+                label=f"eps_start {p['start']:g}, eps_decay {p['decay']:g}, eps_min {p['min']:g} ({len(eps)} episodes)")
+        floor = next((k for k, e in enumerate(eps) if e <= p["min"]), None)
+        if floor is not None:
+            ax.annotate(f"floor {p['min']:g} from k = {floor}", (floor, p["min"]), xytext=(floor, p["min"] + 0.15),
+                        arrowprops={"arrowstyle": "->"}, ha="center")
     ax.set_ylim(0, 1)
     finish(fig, ax, os.path.join(out, "eps_schedule.png"),
            "Noise weight eps_k = max(eps_min, eps_start * eps_decay^k) (report Fig. 3)",

@@ -151,6 +151,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                         {"axes", axes},
                         {"threshold", arm.success_threshold},
                         {"eps_schedule", eps},
+                        {"eps", {{"start", arm.config.eps_start}, {"decay", arm.config.eps_decay}, {"min", arm.config.eps_min}}},
                         {"runs", runs},
                         {"finished", finals[a].size()}};
     const std::size_t n = finals[a].size();
