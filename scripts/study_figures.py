@@ -68,18 +68,23 @@ def arm_label(arm, arms):
     return f"{label} ({arm['finished']} seeds)"
 
 
-def band_plot(ax, curves, color, label):
-    """Each seed faint; median and interquartile band over the seeds that reached each x."""
-    for xs, ys in curves:
-        ax.plot(xs, ys, color=color, alpha=0.18, linewidth=0.7)
-    longest = max(len(xs) for xs, _ in curves)
-    grid = next(xs for xs, _ in curves if len(xs) == longest)
-    stack = np.full((len(curves), longest), np.nan)
-    for i, (_, ys) in enumerate(curves):
-        stack[i, : len(ys)] = ys
-    q25, q50, q75 = np.nanpercentile(stack, [25, 50, 75], axis=0)
-    ax.fill_between(grid, q25, q75, color=color, alpha=0.25, linewidth=0)
-    ax.plot(grid, q50, color=color, linewidth=2, label=f"{label}: median, IQR band")
+def band_plots(ax, arms_curves):
+    """Per arm: each seed faint, then the interquartile band and median over the seeds that
+    reached each x. All seeds first, medians last, so that no arm hides another's median."""
+    summaries = []
+    for curves, color, label in arms_curves:
+        for xs, ys in curves:
+            ax.plot(xs, ys, color=color, alpha=0.15, linewidth=0.6)
+        longest = max(len(xs) for xs, _ in curves)
+        grid = next(xs for xs, _ in curves if len(xs) == longest)
+        stack = np.full((len(curves), longest), np.nan)
+        for i, (_, ys) in enumerate(curves):
+            stack[i, : len(ys)] = ys
+        summaries.append((grid, np.nanpercentile(stack, [25, 50, 75], axis=0), color, label))
+    for grid, (q25, _, q75), color, _ in summaries:
+        ax.fill_between(grid, q25, q75, color=color, alpha=0.2, linewidth=0)
+    for grid, (_, q50, _), color, label in summaries:
+        ax.plot(grid, q50, color=color, linewidth=1.8, label=f"{label}: median, IQR band")
 
 
 def finish(fig, ax, path, title, xlabel, ylabel):
@@ -134,8 +139,8 @@ def main():
         for kind, curve, ylabel in (("training", training_curve, "episode return (with exploration noise)"),
                                     ("testing", testing_curve, "mean noise-free test return")):
             fig, ax = plt.subplots(figsize=SIZE)
-            for arm in env_arms:
-                band_plot(ax, [curve(d) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms))
+            band_plots(ax, [([curve(d) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms))
+                            for arm in env_arms])
             ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
             tag = REPORT_FIGURE.get((kind, env))
             title = f"{env}: {kind} return" + (f" ({tag})" if tag else "")
