@@ -36,12 +36,6 @@ enum Stream : std::uint64_t { kTorchInit = 1, kTrainEnv, kWarmup, kNoise, kSampl
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-std::string duration_text(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  const long t = std::lround(s);
-  return t >= 3600 ? fmt::format("{}h{:02}m", t / 3600, t / 60 % 60) : fmt::format("{}m{:02}s", t / 60, t % 60);
-}
-
 const char* const kEpisodeColumns[] = {"episode", "total_steps", "return", "length", "eps", "critic_loss",
                                        "actor_loss", "mean_q", "updates", "wall_s"};
 const char* const kEvalColumns[] = {"after_episode", "total_steps", "test_episode", "return", "length", "terminated"};

@@ -35,6 +35,8 @@ class CsvWriter {
 // Numbers as written to every output file: shortest text that reads back to
 // the same double (17 significant digits at most).
 std::string format_number(double value);
+// A duration for progress lines: "4m05s", "1h09m"; "?" when unknown.
+std::string duration_text(double seconds);
 
 void write_text_file(const std::string& path, const std::string& text);
 // Removes a directory tree. Not std::filesystem::remove_all: PyTorch 2.11's
