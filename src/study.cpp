@@ -159,6 +159,10 @@ Study parse_study(const std::string& text, const std::string& source) {
       config.seed = study.seeds.front();
       const std::string name = config.env + "_" + config.noise + suffix;
       validate(config, where + " arm " + name);
+      if (config.test_episodes < 1)
+        throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
+                                     "are over the final noise-free test returns)",
+                                     where, name));
       if (!arm_names.insert(name).second)
         throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
       arm.name = name;

@@ -196,6 +196,7 @@ class BadStudyFiles(unittest.TestCase):
         ("seeds = [1]\n[[grid]]\nseed = [1, 2]\n", "'seed' cannot be a grid key"),
         ("seeds = [1]\n[[grid]]\nnoise = ['ou', 'ou']\n", "appears twice"),
         ("seeds = [1\n", "line"),
+        ("seeds = [1]\n[set]\ntest_episodes = 0\n[[grid]]\nenv = 'Pendulum-v1'\n", "'test_episodes' must be at least 1"),
         ("name = 'bad'\nextra = 2\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "unknown key 'extra'"),
     ]
 
