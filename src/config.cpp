@@ -311,6 +311,17 @@ bool resume_may_change(const std::string& key) {
          key == "threads";
 }
 
+std::string value_text(const Config& c, const std::string& key) {
+  const Field* f = find_field(key);
+  if (!f) throw UsageError(fmt::format("unknown config key '{}'", key));
+  return value_text(c, f->member);
+}
+
+bool is_list_key(const std::string& key) {
+  const Field* f = find_field(key);
+  return f && std::holds_alternative<std::vector<std::int64_t> Config::*>(f->member);
+}
+
 std::string to_toml(const Config& c) {
   std::string s;
   for (const auto& f : fields()) s += fmt::format("{} = {}\n", f.key, value_text(c, f.member));

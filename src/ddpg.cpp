@@ -6,7 +6,6 @@
 
 namespace ddpg {
 
-
 torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
                             const torch::Tensor& next_q, double gamma, bool mask_terminals) {
   if (mask_terminals) return rewards + gamma * (1.0 - terminals) * next_q;
@@ -88,7 +87,7 @@ void DDPG::act(const float* observation, float* action) {
 void DDPG::update(const Batch& b) {
   // No autograd graph: each network's backward pass is written out in
   // networks.cpp with the kernels autograd would call, so the gradients are
-  // the same bits, in a fifth of the ATen calls (BENCHMARKS.md, speed notes).
+  // the same bits, in under half the ATen calls (BENCHMARKS.md, speed notes).
   torch::NoGradGuard no_grad;
 
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))

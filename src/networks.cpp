@@ -119,12 +119,9 @@ torch::Tensor CriticImpl::backward(const CriticActivations& a, const torch::Tens
   if (weight_grads) linear_weight_grads(linear2, a.x2, d2);
   const auto dx2 = d2.mm(linear2->weight);
   torch::Tensor d_action;
-  if (action_layer == 2) {
-    if (action_grad) d_action = action_part(dx2);
-    if (!weight_grads) return d_action;
-  } else if (!weight_grads && !action_grad) {
-    return d_action;
-  }
+  if (action_layer == 2 && action_grad) d_action = action_part(dx2);
+  // Layer 1 is needed for its weights, or for the action where it joins there.
+  if (!weight_grads && !(action_layer == 1 && action_grad)) return d_action;
   // h1 = relu(linear1(x1)); x2 is h1, or cat(h1, action)
   const auto d1 = at::threshold_backward(action_layer == 1 ? dx2 : dx2.narrow(1, 0, a.h1.size(1)), a.h1, 0);
   if (weight_grads) linear_weight_grads(linear1, a.x1, d1);

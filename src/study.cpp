@@ -53,15 +53,17 @@ std::string label(const toml::node& value) {
     if (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_') out += c;
     else if ((c == ',' || c == ' ') && !out.empty() && out.back() != '-') out += '-';
   }
+  if (!out.empty() && out.back() == '-') out.pop_back();  // "[ 8, 4 ]" -> 8-4
   return out;
 }
 
-// The values of one grid key: an array lists them, anything else is one value.
-std::vector<const toml::node*> axis_values(const toml::node& node, const std::string& where) {
+// The values of one grid key: an array lists them, anything else is one value,
+// and so is a list of integers for a list-valued key (actor_hidden = [256, 64];
+// [[256, 64], [400, 300]] is an axis of two).
+std::vector<const toml::node*> axis_values(const std::string& key, const toml::node& node, const std::string& where) {
   std::vector<const toml::node*> values;
-  if (const auto* arr = node.as_array()) {
-    // A list of numbers is one value for list-valued keys (actor_hidden = [256, 64]);
-    // a list of lists, or of scalars for scalar keys, is the axis.
+  const auto* arr = node.as_array();
+  if (arr && !(is_list_key(key) && arr->is_homogeneous<std::int64_t>())) {
     for (const auto& v : *arr) values.push_back(&v);
     if (values.empty()) throw UsageError(where + " is an empty list");
   } else {
@@ -69,8 +71,6 @@ std::vector<const toml::node*> axis_values(const toml::node& node, const std::st
   }
   return values;
 }
-
-bool is_list_key(const std::string& key) { return key == "actor_hidden" || key == "critic_hidden"; }
 
 long long expected_steps(const Config& c) {
   return static_cast<long long>(c.warmup_episodes + c.episodes) * make_env(c.env)->spec().max_episode_steps;
@@ -117,6 +117,7 @@ Study parse_study(const std::string& text, const std::string& source) {
   if (t.contains("set")) {
     if (!t["set"].is_table()) throw UsageError(source + ": 'set' must be a table of config keys");
     common = *t["set"].as_table();
+    if (common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
   }
   const toml::array* grids = t["grid"].as_array();
   if (!grids || grids->empty() || !grids->is_array_of_tables())
@@ -136,10 +137,7 @@ Study parse_study(const std::string& text, const std::string& source) {
     std::vector<std::vector<const toml::node*>> values;
     for (const auto& key : keys) {
       if (key == "seed") throw UsageError(where + ": 'seed' cannot be a grid key (the study's 'seeds' list sets it)");
-      const toml::node& node = *grid.get(key);
-      const bool one_list_value = is_list_key(key) && node.is_array() && node.as_array()->is_homogeneous<std::int64_t>();
-      values.push_back(one_list_value ? std::vector<const toml::node*>{&node}
-                                      : axis_values(node, where + " key '" + key + "'"));
+      values.push_back(axis_values(key, *grid.get(key), where + " key '" + key + "'"));
     }
     // Every combination, the first axis outermost (an odometer over `pick`).
     std::vector<std::size_t> pick(keys.size(), 0);
@@ -153,7 +151,6 @@ Study parse_study(const std::string& text, const std::string& source) {
         arm.axes.emplace_back(keys[i], label(v));
         if (keys[i] != "env" && keys[i] != "noise" && values[i].size() > 1) suffix += "_" + keys[i] + "-" + label(v);
       }
-      if (merged.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
       Config config = report_preset();
       apply_toml(config, toml_text(merged), where);
       config.seed = study.seeds.front();
@@ -246,9 +243,7 @@ Job plan(const StudyRun& run, const fs::path& out) {
       throw UsageError(fmt::format("{}: the study now sets a different '{}' than the run was started with; "
                                    "use another --out for a changed study",
                                    dir.string(), key));
-    const std::string toml = to_toml(run.config);
-    const auto start = toml.find("\n" + key + " = ") + key.size() + 4;
-    job.resume_sets.push_back(key + "=" + toml.substr(start, toml.find('\n', start) - start));
+    job.resume_sets.push_back(key + "=" + value_text(run.config, key));
   }
   if (finished && existing.episodes > run.config.episodes)
     throw UsageError(fmt::format("{}: finished {} episodes, more than the study's {}; use another --out",
@@ -334,7 +329,6 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
 
   StudyProgress progress;
   progress.done = static_cast<int>(jobs.size() - queue.size());
-  progress.left = static_cast<int>(queue.size());
   std::cout << fmt::format("study '{}': {} arms x {} seeds = {} runs in {}; {} finished already, {} to run, {} at a time\n",
                            study.name, study.arms.size(), study.seeds.size(), jobs.size(), options.out, progress.done,
                            queue.size(), options.jobs)
@@ -411,16 +405,13 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
         if (code == 0) {
           j.pid = 0;
           ++progress.done;
-          --progress.left;
           if (options.interactive) std::cout << "\r\033[K";
           std::cout << fmt::format("finished {} in {}: {}\n", name, duration_text(took), outcome(out / j.run->dir));
         } else if (j.signalled && (code == 130 || code == 143)) {
-          j.pid = -1;
-          j.steps_at_start = recorded_steps(out / j.run->dir);
+          j.pid = -1;  // checkpointed: the next invocation resumes it
         } else {
           j.pid = 0;
           ++progress.failed;
-          --progress.left;
           if (options.interactive) std::cout << "\r\033[K";
           std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", name, code, last_line_of(log_path(j)),
                                    log_path(j));

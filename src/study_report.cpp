@@ -78,6 +78,7 @@ std::string episodes_text(double e) { return std::isinf(e) ? "never" : fmt::form
 std::string ci_text(const Interval& ci, int decimals) {
   return fmt::format("[{:.{}f}, {:.{}f}]", ci.low, decimals, ci.high, decimals);
 }
+std::string episodes_cell(double e) { return std::isinf(e) ? "never" : format_number(e); }
 nlohmann::json episodes_json(double e) { return std::isinf(e) ? nlohmann::json(nullptr) : nlohmann::json(e); }
 
 }  // namespace
@@ -190,8 +191,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                    format_number(iqm_ci.low), format_number(iqm_ci.high), format_number(med), format_number(s.min),
                    format_number(s.max), format_number(arm.success_threshold), std::to_string(successes),
                    format_number(static_cast<double>(successes) / n), format_number(rate_ci.low),
-                   format_number(rate_ci.high), std::isinf(e50) ? "never" : format_number(e50),
-                   std::isinf(e25) ? "never" : format_number(e25), std::isinf(e75) ? "never" : format_number(e75),
+                   format_number(rate_ci.high), episodes_cell(e50), episodes_cell(e25), episodes_cell(e75),
                    std::to_string(never)});
     md += fmt::format("| {} | {} | {}{} | {:.1f} {} | {:.1f} {} | {:.1f} | {:.1f} .. {:.1f} | {}/{} ({:.0f}%, CI "
                       "{:.0f}-{:.0f}%) at >= {:g} | {} [{}, {}], never {}/{} |\n",

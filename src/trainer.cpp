@@ -44,12 +44,9 @@ const char* const kEvalColumns[] = {"after_episode", "total_steps", "test_episod
 void refuse_changes(const Config& original, const Config& now, const std::string& what) {
   for (const auto& key : differing_keys(original, now)) {
     if (resume_may_change(key)) continue;
-    const std::string toml = to_toml(original);
-    const auto at = toml.find("\n" + key + " = ");
-    const auto start = at == std::string::npos ? 0 : at + key.size() + 4;
     throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
                                  "checkpoint_every, keep_checkpoints, device and threads may change",
-                                 what, key, toml.substr(start, toml.find('\n', start) - start)));
+                                 what, key, value_text(original, key)));
   }
 }
 

@@ -80,6 +80,11 @@ void apply_override(Config& config, const std::string& assignment);
 // Checks ranges and names; throws UsageError naming the key and `source`.
 void validate(const Config& config, const std::string& source);
 
+// One key's value as TOML text ("0.95", "\"ou\"", "[256, 64]"); UsageError for an unknown key.
+std::string value_text(const Config& config, const std::string& key);
+// Whether a key holds a list (actor_hidden, critic_hidden).
+bool is_list_key(const std::string& key);
+
 // Keys whose values differ between a and b, in table order.
 std::vector<std::string> differing_keys(const Config& a, const Config& b);
 // Keys a resumed run may change: budgets, checkpointing, device, threads.

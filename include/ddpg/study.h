@@ -69,7 +69,7 @@ struct StudyOptions {
 };
 
 struct StudyProgress {
-  int done = 0, failed = 0, left = 0;
+  int done = 0, failed = 0;
   int stopped_by_signal = 0;
 };
 
