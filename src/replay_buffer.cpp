@@ -83,7 +83,22 @@ const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
     indices_[k] = i;
     ++k;
   }
-  if (!device_.is_cpu()) index_device_.copy_(index_cpu_, /*non_blocking=*/false);
+  if (device_.is_cpu()) {
+    // Row copies straight from the ring (what index_select does, without its dispatch).
+    auto gather = [&](const torch::Tensor& from, torch::Tensor& to) {
+      const std::int64_t width = from.size(1);
+      const float* src = from.data_ptr<float>();
+      float* dst = to.data_ptr<float>();
+      for (std::int64_t k = 0; k < batch_size; ++k) std::copy_n(src + out[k] * width, width, dst + k * width);
+    };
+    gather(states, batch_.states);
+    gather(actions, batch_.actions);
+    gather(rewards, batch_.rewards);
+    gather(next_states, batch_.next_states);
+    gather(terminals, batch_.terminals);
+    return batch_;
+  }
+  index_device_.copy_(index_cpu_, /*non_blocking=*/false);
   torch::index_select_out(batch_.states, states, 0, index_device_);
   torch::index_select_out(batch_.actions, actions, 0, index_device_);
   torch::index_select_out(batch_.rewards, rewards, 0, index_device_);
