@@ -49,6 +49,7 @@ set_target_properties(ddpg_envs PROPERTIES EXPORT_NAME envs POSITION_INDEPENDENT
 add_library(ddpg_core SHARED
   src/build_info.cpp
   src/config.cpp
+  src/cpu_kernels.cpp
   src/networks.cpp
   src/replay_buffer.cpp
   src/exploration.cpp
@@ -78,6 +79,11 @@ set_target_properties(ddpg_core PROPERTIES OUTPUT_NAME ddpg EXPORT_NAME ddpg
 if(DDPG_USE_PCH)
   target_precompile_headers(ddpg_core PRIVATE <torch/torch.h>)
 endif()
+# The kernels must round where ATen's do: no implicit multiply-add fusion
+# (they write std::fma where ATen fuses), and no errno to stop sqrt vectorizing.
+set_source_files_properties(src/cpu_kernels.cpp PROPERTIES
+  COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno"
+  SKIP_PRECOMPILE_HEADERS ON)
 
 # ---- the one command-line program --------------------------------------------
 add_executable(ddpg_cli

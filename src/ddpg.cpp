@@ -2,9 +2,32 @@
 
 #include <torch/torch.h>
 
+#include "ddpg/cpu_kernels.h"
 #include "ddpg/errors.h"
 
 namespace ddpg {
+namespace {
+
+bool fast(const torch::Tensor& t) { return t.device().is_cpu() && cpu::enabled() && t.is_contiguous(); }
+float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
+
+// optimizer.step() on the one flat tensor it holds, through cpu::adam where
+// the kernels run. The first step is Adam's own: it creates the state.
+void adam_step(torch::optim::Adam& optimizer, torch::Tensor& flat) {
+  auto& state = optimizer.state();
+  const auto& o = static_cast<const torch::optim::AdamOptions&>(optimizer.param_groups().front().options());
+  if (!fast(flat) || state.size() != 1 || o.amsgrad()) {
+    optimizer.step();
+    return;
+  }
+  auto& s = static_cast<torch::optim::AdamParamState&>(*state.begin()->second);
+  s.step(s.step() + 1);
+  cpu::adam(ptr(flat), ptr(flat.grad()), ptr(s.exp_avg()), ptr(s.exp_avg_sq()), flat.numel(),
+            {o.lr(), std::get<0>(o.betas()), std::get<1>(o.betas()), o.eps(), o.weight_decay(), s.step()});
+  flat.unsafeGetTensorImpl()->bump_version();  // written behind ATen's back; acting keys on it
+}
+
+}  // namespace
 
 torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
                             const torch::Tensor& next_q, double gamma, bool mask_terminals) {
@@ -47,6 +70,12 @@ DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t act
   act_input_ = torch::zeros({1, observation_size}, f);
 }
 
+// A buffer shaped like `like`, reallocated only when that shape changes.
+const torch::Tensor& DDPG::sized_like(torch::Tensor& t, const torch::Tensor& like) {
+  if (!t.defined() || t.sizes() != like.sizes() || t.device() != like.device()) t = torch::empty_like(like);
+  return t;
+}
+
 const torch::Tensor& DDPG::one() {
   if (!tape_.one.defined()) tape_.one = torch::ones({}, flat_.actor.options());
   return tape_.one;
@@ -55,7 +84,7 @@ const torch::Tensor& DDPG::one() {
 // d(-mean(q))/dq for n values, as autograd's MeanBackward computes it: (-1) / n.
 const torch::Tensor& DDPG::minus_mean_grad(std::int64_t n) {
   if (!tape_.minus_mean.defined() || tape_.minus_mean.size(0) != n)
-    tape_.minus_mean = (-one()).expand({n, 1}) / n;
+    tape_.minus_mean = ((-one()).expand({n, 1}) / n).contiguous();
   return tape_.minus_mean;
 }
 
@@ -70,8 +99,12 @@ void DDPG::flatten_networks() {
 }
 
 void DDPG::act(const float* observation, float* action) {
-  // The training forward pass into reused buffers: no allocation per step.
   torch::NoGradGuard no_grad;
+  if (device_.is_cpu() && cpu::enabled()) {
+    act_with_kernels(observation, action);
+    return;
+  }
+  // The training forward pass into reused buffers: no allocation per step.
   const auto obs = torch::from_blob(const_cast<float*>(observation), {1, observation_size_}, torch::kFloat32);
   if (device_.is_cpu()) {
     actor->forward(obs, tape_.acting);
@@ -84,24 +117,80 @@ void DDPG::act(const float* observation, float* action) {
   std::copy_n(mu.data_ptr<float>(), action_size_, action);
 }
 
+void DDPG::act_with_kernels(const float* observation, float* action) {
+  // The weights transposed, so that one vector lane per output keeps
+  // OpenBLAS's order; re-transposed only when the actor changed, which the
+  // parameters' version counters (bumped by every in-place write) tell.
+  const torch::nn::Linear* layers[] = {&actor->linear1, &actor->linear2, &actor->linear3};
+  auto& a = acting_;
+  std::vector<std::int64_t>& key = a.key_now;
+  key.assign({static_cast<std::int64_t>(flat_.actor._version()),
+              reinterpret_cast<std::intptr_t>(flat_.actor.data_ptr())});
+  for (const auto* l : layers)
+    for (const auto* p : {&(*l)->weight, &(*l)->bias})
+      key.insert(key.end(), {static_cast<std::int64_t>(p->_version()), reinterpret_cast<std::intptr_t>(p->data_ptr())});
+  if (key != a.key) {
+    for (int i = 0; i < 3; ++i) {
+      const auto& w = (*layers[i])->weight;
+      a.wt[i].resize(static_cast<std::size_t>(w.numel()));
+      cpu::transpose(w.data_ptr<float>(), a.wt[i].data(), w.size(0), w.size(1));
+    }
+    if (a.exact.empty())
+      for (const auto* l : layers) a.exact.push_back(cpu::linear_one_exact((*l)->weight.size(1), (*l)->weight.size(0)));
+    a.h1.resize(static_cast<std::size_t>(actor->linear1->weight.size(0)));
+    a.h2.resize(static_cast<std::size_t>(actor->linear2->weight.size(0)));
+    a.key = key;
+  }
+  // Each layer by linear_one, or by the BLAS where that would not give its bits.
+  auto layer = [&](int i, const float* x, float* y, bool relu) {
+    const auto& l = *layers[i];
+    const auto in = l->weight.size(1), out = l->weight.size(0);
+    if (a.exact[i]) {
+      cpu::linear_one(x, a.wt[i].data(), l->bias.data_ptr<float>(), y, in, out, relu);
+      return;
+    }
+    cpu::linear(x, l->weight.data_ptr<float>(), l->bias.data_ptr<float>(), y, 1, in, out);
+    if (relu) cpu::relu(y, out);
+  };
+  layer(0, observation, a.h1.data(), /*relu=*/true);
+  layer(1, a.h1.data(), a.h2.data(), /*relu=*/true);
+  layer(2, a.h2.data(), action, /*relu=*/false);
+  cpu::tanh(action, action_size_);
+}
+
 void DDPG::update(const Batch& b) {
   // No autograd graph: each network's backward pass is written out in
   // networks.cpp with the kernels autograd would call, so the gradients are
   // the same bits, in under half the ATen calls (BENCHMARKS.md, speed notes).
+  // On the CPU the steps below run as plain loops (cpu_kernels.h), the same bits again.
   torch::NoGradGuard no_grad;
+  const bool kernels = fast(b.rewards) && fast(b.terminals);
+  const std::int64_t n = b.rewards.size(0);
 
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
   actor_target->forward(b.next_states, tape_.next_actor);
   critic_target->forward(b.next_states, tape_.next_actor.action, tape_.next_critic);
-  const auto y = td_target(b.rewards, b.terminals, tape_.next_critic.q, config_.gamma, config_.mask_terminals);
+  torch::Tensor y;
+  if (kernels) {
+    y = sized_like(tape_.y, b.rewards);
+    cpu::td_target(ptr(b.rewards), ptr(b.terminals), ptr(tape_.next_critic.q), ptr(y), n, config_.gamma,
+                   config_.mask_terminals);
+  } else {
+    y = td_target(b.rewards, b.terminals, tape_.next_critic.q, config_.gamma, config_.mask_terminals);
+  }
 
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
   critic->forward(b.states, b.actions, tape_.critic);
   const auto& q = tape_.critic.q;
-  const auto critic_loss = torch::mse_loss(q, y);
-  critic->backward(tape_.critic, at::mse_loss_backward(one(), q, y, at::Reduction::Mean), /*weight_grads=*/true,
-                   /*action_grad=*/false);
-  critic_optimizer->step();
+  float critic_loss = 0;
+  if (kernels) {
+    critic_loss = cpu::mse_loss_and_grad(ptr(q), ptr(y), ptr(sized_like(tape_.d_q, q)), n);
+  } else {
+    critic_loss_sum_.add_(torch::mse_loss(q, y));
+    tape_.d_q = at::mse_loss_backward(one(), q, y, at::Reduction::Mean);
+  }
+  critic->backward(tape_.critic, tape_.d_q, /*weight_grads=*/true, /*action_grad=*/false);
+  adam_step(*critic_optimizer, flat_.critic);
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
   // against the just-updated critic, chaining dQ/da into the actor. The
@@ -109,19 +198,24 @@ void DDPG::update(const Batch& b) {
   // its next zero_grad discards them.
   actor->forward(b.states, tape_.actor);
   critic->forward(b.states, tape_.actor.action, tape_.actor_critic);
-  const auto actor_loss = -tape_.actor_critic.q.mean();
-  const auto d_action = critic->backward(tape_.actor_critic, minus_mean_grad(q.size(0)), /*weight_grads=*/false,
+  const auto d_action = critic->backward(tape_.actor_critic, minus_mean_grad(n), /*weight_grads=*/false,
                                          /*action_grad=*/true);
   actor->backward(b.states, tape_.actor, d_action);
-  actor_optimizer->step();
+  adam_step(*actor_optimizer, flat_.actor);
 
   // Update the target networks
   soft_update(flat_.actor_target, flat_.actor, config_.tau);
   soft_update(flat_.critic_target, flat_.critic, config_.tau);
 
-  critic_loss_sum_.add_(critic_loss);
-  actor_loss_sum_.add_(actor_loss);
-  q_sum_.add_(q.mean());
+  // The running sums of take_update_stats(): float32 additions either way.
+  if (kernels) {
+    *ptr(critic_loss_sum_) += critic_loss;
+    *ptr(actor_loss_sum_) += -cpu::mean(ptr(tape_.actor_critic.q), n);
+    *ptr(q_sum_) += cpu::mean(ptr(q), n);
+  } else {
+    actor_loss_sum_.add_(-tape_.actor_critic.q.mean());
+    q_sum_.add_(q.mean());
+  }
   ++updates_since_stats_;
 }
 

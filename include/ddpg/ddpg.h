@@ -4,6 +4,7 @@
 // Adam for each, and the update.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <torch/optim/adam.h>
 #include <torch/serialize/archive.h>
@@ -60,6 +61,8 @@ class DDPG {
 
  private:
   void flatten_networks();
+  void act_with_kernels(const float* observation, float* action);
+  static const torch::Tensor& sized_like(torch::Tensor& t, const torch::Tensor& like);
   const torch::Tensor& one();
   const torch::Tensor& minus_mean_grad(std::int64_t n);
 
@@ -67,7 +70,7 @@ class DDPG {
   struct {
     ActorActivations next_actor, actor, acting;
     CriticActivations next_critic, critic, actor_critic;
-    torch::Tensor one, minus_mean;
+    torch::Tensor one, minus_mean, y, d_q;
   } tape_;
 
   // Every network's parameters live in one contiguous tensor (flatten_parameters);
@@ -82,6 +85,13 @@ class DDPG {
   torch::Tensor critic_loss_sum_, actor_loss_sum_, q_sum_;
   std::int64_t updates_since_stats_ = 0;
   torch::Tensor act_input_;
+  // Acting through cpu::linear_one: the actor's weights transposed, and
+  // which parameter versions they were transposed from.
+  struct {
+    std::vector<float> wt[3], h1, h2;
+    std::vector<std::int64_t> key, key_now;
+    std::vector<bool> exact;  // per layer: cpu::linear_one_exact
+  } acting_;
 };
 
 }  // namespace ddpg

@@ -14,9 +14,11 @@ namespace ddpg {
 // from update to update (reallocated only when the batch size changes).
 struct ActorActivations {
   torch::Tensor h1, h2, action;  // relu(linear1), relu(linear2), tanh(linear3)
+  torch::Tensor d3, dx3, d2, dx2, d1;  // the backward pass's dL/d(layer output), dL/d(layer input)
 };
 struct CriticActivations {
   torch::Tensor x1, h1, x2, h2, q;  // inputs of linear1 and linear2 (the cat, where the action joins), relu outputs, Q
+  torch::Tensor dx3, d2, dx2, d1, dx1;  // as the actor's
   std::int64_t action_size = 0;
 };
 
@@ -33,7 +35,7 @@ struct ActorImpl : torch::nn::Module {
   // ATen kernels autograd would call, into preallocated buffers. backward()
   // overwrites every parameter's .grad with dL/dtheta for dL/d(action) = d_action.
   void forward(const torch::Tensor& state, ActorActivations& a);
-  void backward(const torch::Tensor& state, const ActorActivations& a, const torch::Tensor& d_action);
+  void backward(const torch::Tensor& state, ActorActivations& a, const torch::Tensor& d_action);
 
   torch::nn::Linear linear1{nullptr}, linear2{nullptr}, linear3{nullptr};
 };
@@ -51,7 +53,7 @@ struct CriticImpl : torch::nn::Module {
   // As the actor's. backward() takes dL/dQ; with `weight_grads` it overwrites
   // every parameter's .grad, and it returns dL/d(action) (a view) when `action_grad`.
   void forward(const torch::Tensor& state, const torch::Tensor& action, CriticActivations& a);
-  torch::Tensor backward(const CriticActivations& a, const torch::Tensor& d_q, bool weight_grads, bool action_grad);
+  torch::Tensor backward(CriticActivations& a, const torch::Tensor& d_q, bool weight_grads, bool action_grad);
 
   torch::nn::Linear linear1{nullptr}, linear2{nullptr}, linear3{nullptr};
   int action_layer;
