@@ -12,6 +12,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/build_info.h"
+#include "ddpg/cpu_kernels.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/run_files.h"
@@ -86,53 +87,82 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     rows.push_back({"env steps/s " + id, 1000.0 / t, "steps/s", "random-free fixed action, resets included"});
   }
 
+  // Where the CPU kernels run, each figure also with the ATen ops (the same
+  // bits, cpu_kernels.h): a side-by-side ratio from one sitting.
+  struct Path {
+    bool kernels;
+    std::string suffix;
+  };
+  std::vector<Path> paths{{false, ""}};
+  if (device.is_cpu() && cpu::available()) paths = {{true, ""}, {false, ", ATen ops"}};
+  auto path_note = [&](const Path& p) {
+    return std::string(p.kernels ? "CPU kernels" : device.is_cpu() ? "ATen ops" : "ATen ops on " + device.str());
+  };
+
   Config c = report_preset();
-  torch::manual_seed(0);
-  for (int batch : {64, 256}) {
-    c.batch_size = batch;
-    DDPG agent(c, 3, 1, device);
-    ReplayBuffer replay(c.buffer_size, 3, 1, device);
-    Rng rng(1);
-    std::vector<float> s(3), a(1);
-    for (int i = 0; i < c.buffer_size; ++i) {
-      for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
-      a[0] = static_cast<float>(rng.uniform(-1, 1));
-      replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
-    }
-    // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
-    for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
-    const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
-    rows.push_back({fmt::format("update, batch {}", batch), t * 1e3, "ms",
-                    "sample + critic + actor + soft updates on " + device.str()});
-    if (batch == 256)
-      rows.push_back({"ATen calls per update", aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }),
-                      "calls", "recorded operator calls, nested ones included, sampling included"});
-    if (batch == 256) {
-      const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
-      rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + index_select"});
+  for (const Path& path : paths) {
+    cpu::set_enabled(path.kernels);
+    torch::manual_seed(0);
+    for (int batch : {64, 256}) {
+      c.batch_size = batch;
+      DDPG agent(c, 3, 1, device);
+      ReplayBuffer replay(c.buffer_size, 3, 1, device);
+      Rng rng(1);
+      std::vector<float> s(3), a(1);
+      for (int i = 0; i < c.buffer_size; ++i) {
+        for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
+        a[0] = static_cast<float>(rng.uniform(-1, 1));
+        replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
+      }
+      // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
+      for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
+      const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
+      rows.push_back({fmt::format("update, batch {}{}", batch, path.suffix), t * 1e3, "ms",
+                      "sample + critic + actor + soft updates; " + path_note(path)});
+      if (batch != 256) continue;
+      rows.push_back({"ATen calls per update" + path.suffix,
+                      aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }), "calls",
+                      "recorded operator calls, nested ones included, sampling included"});
+      if (path.kernels || paths.size() == 1) {
+        const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
+        rows.push_back({"replay sample, batch 256", ts * 1e6, "us",
+                        device.is_cpu() ? "indices + row copies" : "indices + index_select"});
+      }
       std::vector<float> mu(1);
       const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
-      rows.push_back({"actor forward, 1 observation", ta * 1e6, "us", "DDPG::act (LibTorch eager) on " + device.str()});
-      rows.push_back({"ATen calls per actor forward", aten_calls_per_call([&] { agent.act(s.data(), mu.data()); }),
-                      "calls", "recorded operator calls, nested ones included"});
+      rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us", "DDPG::act; " + path_note(path)});
+      // Acting in training: the actor changed since the last action (kernels re-transpose its weights).
+      const double tu = time_per_call(o.seconds / 4, [&] {
+        torch::NoGradGuard no_grad;
+        agent.actor->linear3->bias.add_(0.0);  // an in-place write, as each update makes
+        agent.act(s.data(), mu.data());
+      }, device);
+      rows.push_back({"actor forward after a weight change" + path.suffix, tu * 1e6, "us",
+                      "as in training (one update per action); " + path_note(path)});
+    }
+
+    if (o.end_to_end) {
+      Config e = report_preset();
+      e.episodes = o.end_to_end_episodes;
+      e.test_episodes = 0;
+      e.threads = o.threads;
+      e.device = o.device;
+      for (int batch : {256, 64}) {
+        e.batch_size = batch;
+        const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
+        remove_tree(dir.string());
+        TrainOptions quiet;
+        quiet.log_every = 0;
+        const TrainResult r = train(e, dir.string(), quiet);
+        remove_tree(dir.string());
+        rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
+                        r.steps_per_second, "steps/s",
+                        fmt::format("256-64 nets, batch {}, {} episodes after warm-up, 1 update per step; {}", batch,
+                                    e.episodes, path_note(path))});
+      }
     }
   }
-
-  if (o.end_to_end) {
-    Config e = report_preset();
-    e.episodes = o.end_to_end_episodes;
-    e.test_episodes = 0;
-    e.threads = o.threads;
-    e.device = o.device;
-    const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
-    remove_tree(dir.string());
-    TrainOptions quiet;
-    quiet.log_every = 0;
-    const TrainResult r = train(e, dir.string(), quiet);
-    remove_tree(dir.string());
-    rows.push_back({"train Pendulum-v1, report preset", r.steps_per_second, "steps/s",
-                    fmt::format("{} episodes after warm-up, 1 update per step, on {}", e.episodes, device.str())});
-  }
+  cpu::set_enabled(true);
   return rows;
 }
 
