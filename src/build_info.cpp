@@ -1,5 +1,7 @@
 #include "ddpg/build_info.h"
 
+#include "ddpg/cpu_kernels.h"
+
 #include <dlfcn.h>
 #include <link.h>
 #ifdef __GLIBC__
@@ -87,6 +89,10 @@ std::string describe_build() {
   s += "BLAS (loaded): " + b.blas_at_runtime + "\n";
   s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
        (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
+  s += std::string("CPU kernels: ") +
+       (cpu::available() ? "yes (LibTorch's sgemm_ and SLEEF tanh found, AVX2 + FMA)"
+                         : "no (the ATen ops run; needs LibTorch's sgemm_ and SLEEF symbols and AVX2 + FMA)") +
+       "\n";
   return s;
 }
 

@@ -11,6 +11,7 @@
 #include "commands.h"
 #include "ddpg/bench.h"
 #include "ddpg/build_info.h"
+#include "ddpg/cpu_kernels.h"
 #include "ddpg/config.h"
 #include "ddpg/errors.h"
 #include "ddpg/run_files.h"
@@ -135,20 +136,21 @@ int run_bench(const BenchArgs& args) {
   const auto rows = run_benchmarks(o);
   const BuildInfo b = build_info();
   if (args.json) {
-    std::string s = fmt::format("{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"threads\": {},\n  \"device\": \"{}\",\n  \"results\": [\n",
-                                b.torch_version, b.blas_at_runtime, o.threads, o.device);
+    std::string s = fmt::format(
+        "{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"cpu_kernels\": {},\n  \"threads\": {},\n  \"device\": \"{}\",\n  \"results\": [\n",
+        b.torch_version, b.blas_at_runtime, cpu::available() ? "true" : "false", o.threads, o.device);
     for (std::size_t i = 0; i < rows.size(); ++i)
       s += fmt::format("    {{\"name\": \"{}\", \"value\": {}, \"unit\": \"{}\"}}{}\n", rows[i].name, rows[i].value,
                        rows[i].unit, i + 1 < rows.size() ? "," : "");
     std::cout << s << "  ]\n}\n";
     return 0;
   }
-  std::cout << fmt::format("LibTorch {}, BLAS: {}, threads: {}, device: {}\n\n", b.torch_version, b.blas_at_runtime,
-                           o.threads, o.device);
-  std::cout << fmt::format("| {:<36} | {:>12} | {:<8} | {} |\n|{:-<38}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
+  std::cout << fmt::format("LibTorch {}, BLAS: {}, CPU kernels: {}, threads: {}, device: {}\n\n", b.torch_version,
+                           b.blas_at_runtime, cpu::available() ? "yes" : "no", o.threads, o.device);
+  std::cout << fmt::format("| {:<46} | {:>12} | {:<8} | {} |\n|{:-<48}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
                            "unit", "note", "", "", "", "");
   for (const auto& r : rows)
-    std::cout << fmt::format("| {:<36} | {:>12.4g} | {:<8} | {} |\n", r.name, r.value, r.unit, r.note);
+    std::cout << fmt::format("| {:<46} | {:>12.4g} | {:<8} | {} |\n", r.name, r.value, r.unit, r.note);
   return 0;
 }
 
