@@ -50,6 +50,7 @@ add_library(ddpg_core SHARED
   src/build_info.cpp
   src/config.cpp
   src/cpu_kernels.cpp
+  src/cpu_kernels_check.cpp
   src/networks.cpp
   src/replay_buffer.cpp
   src/exploration.cpp

@@ -90,8 +90,8 @@ std::string describe_build() {
   s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
        (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
   s += std::string("CPU kernels: ") +
-       (cpu::available() ? "yes (LibTorch's sgemm_ and SLEEF tanh found, AVX2 + FMA)"
-                         : "no (the ATen ops run; needs LibTorch's sgemm_ and SLEEF symbols and AVX2 + FMA)") +
+       (cpu::available() ? "yes (LibTorch's sgemm_ and SLEEF tanh, AVX2 + FMA, the same bits as its ATen ops)"
+                         : "no, the ATen ops run: " + cpu::unavailable_reason()) +
        "\n";
   return s;
 }

@@ -111,7 +111,17 @@ using tanh8_fn = __m256 (*)(__m256);
 
 }  // namespace
 
-bool available() { return library().ok; }
+bool available() {
+  // The symbols, then once per process the comparison with ATen's own ops.
+  static const bool ok = library().ok && matches_aten().empty();
+  return ok;
+}
+
+std::string unavailable_reason() {
+  if (!library().ok) return "no LibTorch sgemm_/SLEEF symbols, or no AVX2 + FMA";
+  const std::string differs = matches_aten();
+  return differs.empty() ? "" : "their check against this LibTorch's ATen ops failed (" + differs + ")";
+}
 bool enabled() { return use_kernels.load(std::memory_order_relaxed) && available(); }
 void set_enabled(bool on) { use_kernels = on; }
 

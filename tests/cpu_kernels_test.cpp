@@ -3,6 +3,7 @@
 // blocks of the cascade sum).
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+#include <torch/version.h>
 
 #include <cmath>
 #include <cstring>
@@ -13,9 +14,8 @@
 namespace ddpg {
 namespace {
 
-#define REQUIRE_KERNELS()                                                                 \
-  if (!cpu::available()) GTEST_SKIP() << "no LibTorch BLAS/SLEEF symbols or no AVX2+FMA: " \
-                                          "the ATen ops run instead";
+#define REQUIRE_KERNELS() \
+  if (!cpu::available()) GTEST_SKIP() << "the ATen ops run instead: " << cpu::unavailable_reason();
 
 float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
@@ -168,8 +168,25 @@ TEST_F(CpuKernels, OneObservationLayerWhereExact) {
       ASSERT_TRUE(same_bits(torch::relu(at::addmm(b, x, W.t())).view({-1}), y));
     }
   }
-  // The report's actor, whose bits the training runs' parity checks rest on (BENCHMARKS.md).
-  EXPECT_TRUE(cpu::linear_one_exact(3, 256) && cpu::linear_one_exact(256, 64) && cpu::linear_one_exact(64, 1));
+}
+
+// The check turns the kernels off where they would change the bits, so a
+// broken kernel would only show as a skip: on the LibTorch this project is
+// built and measured with (Debian's 1.13 with its OpenBLAS, x86-64), they must run.
+TEST(CpuKernelsCheck, RunOnDebiansLibTorch) {
+#if TORCH_VERSION_MAJOR == 1 && defined(__x86_64__)
+  if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("fma")) GTEST_SKIP() << "no AVX2 + FMA";
+  EXPECT_TRUE(cpu::available()) << cpu::unavailable_reason();
+#else
+  GTEST_SKIP() << "LibTorch " << TORCH_VERSION << ": the kernels run only where they match its ops (" 
+               << (cpu::available() ? "they do" : cpu::unavailable_reason()) << ")";
+#endif
+}
+
+TEST(CpuKernelsCheck, AvailableMeansTheCheckPassed) {
+  if (!cpu::available()) GTEST_SKIP() << cpu::unavailable_reason();
+  EXPECT_EQ("", cpu::matches_aten());
+  EXPECT_EQ("", cpu::unavailable_reason());
 }
 
 // A whole agent: the same updates with the kernels and with the ATen ops.

@@ -9,16 +9,22 @@
 // for networks this small (BENCHMARKS.md, speed notes).
 // tests/cpu_kernels_test.cpp compares every one with its ATen op, bit for bit.
 #include <cstdint>
+#include <string>
 
 namespace ddpg::cpu {
 
 using Index = std::int64_t;
 
 // The kernels need LibTorch's own sgemm_ and Sleef_tanhf8_u10 to be reachable
-// (a LibTorch linked against the system's BLAS and libsleef, as Debian's is)
-// and a CPU with AVX2 and FMA. Elsewhere (a PyTorch wheel's LibTorch, CUDA)
-// the callers use the ATen ops.
+// (Debian's LibTorch links the system's BLAS and libsleef), a CPU with AVX2 and
+// FMA, and, checked once per process, to give the same bits as this LibTorch's
+// ATen ops on a few inputs (a LibTorch whose kernels run at AVX-512 or fuse
+// differently fails it). Elsewhere, and on CUDA, the callers use the ATen ops.
 bool available();
+// Why available() is false ("" when it is true).
+std::string unavailable_reason();
+// The check: the first kernel whose bits differ from its ATen op's, "" when none (cpu_kernels_check.cpp).
+std::string matches_aten();
 // Whether the update and acting use the kernels: available() unless turned
 // off (ATen ops instead, e.g. for side-by-side benchmarks and parity tests).
 bool enabled();
