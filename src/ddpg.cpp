@@ -161,35 +161,19 @@ void DDPG::act_with_kernels(const float* observation, float* action) {
 void DDPG::update(const Batch& b) {
   // No autograd graph: each network's backward pass is written out in
   // networks.cpp with the kernels autograd would call, so the gradients are
-  // the same bits, in under half the ATen calls (BENCHMARKS.md, speed notes).
-  // On the CPU the steps below run as plain loops (cpu_kernels.h), the same bits again.
+  // the same bits, in under half the ATen calls; on the CPU every step runs as
+  // plain loops (cpu_kernels.h), the same bits again (BENCHMARKS.md, speed notes).
   torch::NoGradGuard no_grad;
-  const bool kernels = fast(b.rewards) && fast(b.terminals);
-  const std::int64_t n = b.rewards.size(0);
 
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
   actor_target->forward(b.next_states, tape_.next_actor);
   critic_target->forward(b.next_states, tape_.next_actor.action, tape_.next_critic);
-  torch::Tensor y;
-  if (kernels) {
-    y = sized_like(tape_.y, b.rewards);
-    cpu::td_target(ptr(b.rewards), ptr(b.terminals), ptr(tape_.next_critic.q), ptr(y), n, config_.gamma,
-                   config_.mask_terminals);
-  } else {
-    y = td_target(b.rewards, b.terminals, tape_.next_critic.q, config_.gamma, config_.mask_terminals);
-  }
+  const auto& y = critic_targets(b, tape_.next_critic.q);
 
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
   critic->forward(b.states, b.actions, tape_.critic);
-  const auto& q = tape_.critic.q;
-  float critic_loss = 0;
-  if (kernels) {
-    critic_loss = cpu::mse_loss_and_grad(ptr(q), ptr(y), ptr(sized_like(tape_.d_q, q)), n);
-  } else {
-    critic_loss_sum_.add_(torch::mse_loss(q, y));
-    tape_.d_q = at::mse_loss_backward(one(), q, y, at::Reduction::Mean);
-  }
-  critic->backward(tape_.critic, tape_.d_q, /*weight_grads=*/true, /*action_grad=*/false);
+  const auto& d_q = critic_loss_grad(tape_.critic.q, y);
+  critic->backward(tape_.critic, d_q, /*weight_grads=*/true, /*action_grad=*/false);
   adam_step(*critic_optimizer, flat_.critic);
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
@@ -198,8 +182,8 @@ void DDPG::update(const Batch& b) {
   // its next zero_grad discards them.
   actor->forward(b.states, tape_.actor);
   critic->forward(b.states, tape_.actor.action, tape_.actor_critic);
-  const auto d_action = critic->backward(tape_.actor_critic, minus_mean_grad(n), /*weight_grads=*/false,
-                                         /*action_grad=*/true);
+  const auto d_action = critic->backward(tape_.actor_critic, minus_mean_grad(b.states.size(0)),
+                                         /*weight_grads=*/false, /*action_grad=*/true);
   actor->backward(b.states, tape_.actor, d_action);
   adam_step(*actor_optimizer, flat_.actor);
 
@@ -207,13 +191,38 @@ void DDPG::update(const Batch& b) {
   soft_update(flat_.actor_target, flat_.actor, config_.tau);
   soft_update(flat_.critic_target, flat_.critic, config_.tau);
 
-  // The running sums of take_update_stats(): float32 additions either way.
-  if (kernels) {
-    *ptr(critic_loss_sum_) += critic_loss;
-    *ptr(actor_loss_sum_) += -cpu::mean(ptr(tape_.actor_critic.q), n);
-    *ptr(q_sum_) += cpu::mean(ptr(q), n);
+  add_update_stats(tape_.critic.q, tape_.actor_critic.q);
+}
+
+const torch::Tensor& DDPG::critic_targets(const Batch& b, const torch::Tensor& next_q) {
+  if (!fast(b.rewards) || !fast(b.terminals) || !fast(next_q)) {
+    tape_.y = td_target(b.rewards, b.terminals, next_q, config_.gamma, config_.mask_terminals);
+    return tape_.y;
+  }
+  const auto& y = sized_like(tape_.y, b.rewards);
+  cpu::td_target(ptr(b.rewards), ptr(b.terminals), ptr(next_q), ptr(y), y.size(0), config_.gamma,
+                 config_.mask_terminals);
+  return y;
+}
+
+const torch::Tensor& DDPG::critic_loss_grad(const torch::Tensor& q, const torch::Tensor& y) {
+  if (!fast(q) || !fast(y)) {
+    critic_loss_sum_.add_(torch::mse_loss(q, y));  // stays on the device: no sync per update
+    tape_.d_q = at::mse_loss_backward(one(), q, y, at::Reduction::Mean);
+    return tape_.d_q;
+  }
+  const auto& d_q = sized_like(tape_.d_q, q);
+  *ptr(critic_loss_sum_) += cpu::mse_loss_and_grad(ptr(q), ptr(y), ptr(d_q), q.size(0));
+  return d_q;
+}
+
+void DDPG::add_update_stats(const torch::Tensor& q, const torch::Tensor& q_of_actions) {
+  // float32 sums either way: the same bits.
+  if (fast(q) && fast(q_of_actions)) {
+    *ptr(actor_loss_sum_) += -cpu::mean(ptr(q_of_actions), q_of_actions.size(0));
+    *ptr(q_sum_) += cpu::mean(ptr(q), q.size(0));
   } else {
-    actor_loss_sum_.add_(-tape_.actor_critic.q.mean());
+    actor_loss_sum_.add_(-q_of_actions.mean());
     q_sum_.add_(q.mean());
   }
   ++updates_since_stats_;

@@ -62,6 +62,12 @@ class DDPG {
  private:
   void flatten_networks();
   void act_with_kernels(const float* observation, float* action);
+  // Steps of update() that have a CPU-kernel and an ATen form (the same bits).
+  const torch::Tensor& critic_targets(const Batch& b, const torch::Tensor& next_q);
+  // dL/dQ of the critic's MSE loss; adds L to the running sum.
+  const torch::Tensor& critic_loss_grad(const torch::Tensor& q, const torch::Tensor& y);
+  // -mean Q(s, mu(s)) and mean Q(s, a) into the running sums.
+  void add_update_stats(const torch::Tensor& q, const torch::Tensor& q_of_actions);
   static const torch::Tensor& sized_like(torch::Tensor& t, const torch::Tensor& like);
   const torch::Tensor& one();
   const torch::Tensor& minus_mean_grad(std::int64_t n);
