@@ -8,7 +8,7 @@
 namespace ddpg {
 namespace {
 
-bool fast(const torch::Tensor& t) { return t.device().is_cpu() && cpu::enabled() && t.is_contiguous(); }
+bool fast(const torch::Tensor& t) { return use_cpu_kernels(t); }
 float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
 // optimizer.step() on the one flat tensor it holds, through cpu::adam where

@@ -21,9 +21,8 @@ torch::Tensor& sized(torch::Tensor& t, std::int64_t rows, std::int64_t cols, con
   return t;
 }
 
-// The kernels (cpu_kernels.h) take raw contiguous float arrays on the CPU;
-// anything else goes through the ATen op, which computes the same bits.
-bool fast(const torch::Tensor& t) { return t.device().is_cpu() && cpu::enabled() && t.is_contiguous(); }
+// Tensors the kernels do not take go through the ATen op, which computes the same bits.
+bool fast(const torch::Tensor& t) { return use_cpu_kernels(t); }
 float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
 // y = x W^T + b into y, as torch::nn::Linear computes it (addmm).
@@ -61,7 +60,9 @@ void cat_columns(const torch::Tensor& a, const torch::Tensor& b, torch::Tensor& 
 }
 
 // Row-major with unit column stride: what the kernels' strided inputs accept.
-bool rows_fast(const torch::Tensor& t) { return t.device().is_cpu() && cpu::enabled() && t.stride(1) == 1; }
+bool rows_fast(const torch::Tensor& t) {
+  return t.device().is_cpu() && t.scalar_type() == torch::kFloat32 && t.stride(1) == 1 && cpu::enabled();
+}
 
 // dL/d(pre-activation) of h = relu(x), from dL/dh = d (threshold_backward), into out.
 const torch::Tensor& relu_grad(const torch::Tensor& d, const torch::Tensor& h, torch::Tensor& out) {
@@ -109,6 +110,10 @@ void linear_weight_grads(torch::nn::Linear& l, const torch::Tensor& x, const tor
 }
 
 }  // namespace
+
+bool use_cpu_kernels(const torch::Tensor& t) {
+  return t.device().is_cpu() && t.scalar_type() == torch::kFloat32 && t.is_contiguous() && cpu::enabled();
+}
 
 ActorImpl::ActorImpl(std::int64_t observation_size, std::int64_t action_size,
                      std::vector<std::int64_t> hidden, double final_layer_init) {

@@ -60,6 +60,10 @@ struct CriticImpl : torch::nn::Module {
 };
 TORCH_MODULE(Critic);
 
+// Whether t goes to the CPU kernels (cpu_kernels.h) rather than to ATen ops:
+// float32, contiguous, on the CPU, with the kernels on.
+bool use_cpu_kernels(const torch::Tensor& t);
+
 // theta' <- tau * theta + (1 - tau) * theta', parameter by parameter.
 void soft_update(torch::nn::Module& target, const torch::nn::Module& source, double tau);
 // The same on flat parameter tensors (flatten_parameters): two ops in all.

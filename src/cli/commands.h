@@ -31,4 +31,19 @@ double parse_finite(const std::string& text, const std::string& what);
 // "1.5,-2" -> {1.5, -2}
 std::vector<double> parse_finite_list(const std::string& text, const std::string& what);
 
+// Option checks whose messages say what is wrong ("must be > 0, got 0"; CLI11's
+// PositiveNumber says "Value 0 not in range 0.000000 to 1.797...e308").
+inline const CLI::Validator kPositive(
+    [](std::string& text) -> std::string {
+      double v = 0;
+      return CLI::detail::lexical_cast(text, v) && v > 0 ? std::string() : "must be > 0, got " + text;
+    },
+    "POSITIVE");
+inline const CLI::Validator kNonNegative(
+    [](std::string& text) -> std::string {
+      double v = 0;
+      return CLI::detail::lexical_cast(text, v) && v >= 0 ? std::string() : "must be >= 0, got " + text;
+    },
+    "NONNEGATIVE");
+
 }  // namespace ddpg::cli

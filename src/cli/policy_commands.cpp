@@ -108,8 +108,8 @@ std::vector<Command> add_policy_commands(CLI::App& app) {
   auto e = std::make_shared<EvalArgs>();
   eval->add_option("--policy", e->policy, "TorchScript policy file (a run's actor.pt)")->required();
   eval->add_option("--env", e->env, "environment id (default: the policy's)");
-  eval->add_option("--episodes", e->episodes, "episodes to run")->check(CLI::PositiveNumber);
-  eval->add_option("--seed", e->seed, "seed of the episode starts (default: the run's seed)")->check(CLI::NonNegativeNumber);
+  eval->add_option("--episodes", e->episodes, "episodes to run")->check(kPositive);
+  eval->add_option("--seed", e->seed, "seed of the episode starts (default: the run's seed)")->check(kNonNegative);
   eval->add_option("--csv", e->csv, "also write per-episode rows to this CSV file");
   eval->add_option("--device", e->device, "cpu, cuda, cuda:N or auto");
 

@@ -86,13 +86,13 @@ std::vector<Command> add_render_commands(CLI::App& app) {
   render->add_option("--policy", a->policy, "TorchScript policy file (a run's actor.pt)");
   render->add_flag("--random", a->random, "uniform random actions instead of a policy");
   render->add_option("--env", a->env, "environment id (default: the policy's)");
-  render->add_option("--episodes", a->episodes, "episodes to draw")->check(CLI::PositiveNumber);
-  render->add_option("--seed", a->seed, "seed of the starts (default: the run's, like ddpg eval)")->check(CLI::NonNegativeNumber);
+  render->add_option("--episodes", a->episodes, "episodes to draw")->check(kPositive);
+  render->add_option("--seed", a->seed, "seed of the starts (default: the run's, like ddpg eval)")->check(kNonNegative);
   render->add_option("--out", a->out, "output: FILE.gif, FILE.mp4 (needs ffmpeg) or a directory of PNGs")->required();
   render->add_option("--width", a->width, "frame width in pixels")->check(CLI::Range(16, 4096));
   render->add_option("--height", a->height, "frame height in pixels")->check(CLI::Range(16, 4096));
-  render->add_option("--every", a->every, "draw every K-th step")->check(CLI::PositiveNumber);
-  render->add_option("--fps", a->fps, "frames per second of the animation")->check(CLI::PositiveNumber);
+  render->add_option("--every", a->every, "draw every K-th step")->check(kPositive);
+  render->add_option("--fps", a->fps, "frames per second of the animation")->check(kPositive);
   render->add_option("--state", a->state, "start each episode from this internal state (as ddpg env replay)");
   return {{render, [a] { return run_render(*a); }}};
 }

@@ -118,7 +118,7 @@ std::vector<Command> add_study_commands(CLI::App& app) {
   study->add_option("--config", args->config, "study file (studies/report.toml)");
   study->add_option("--out", args->out, "study directory (default runs/study-<name>)");
   study->add_option("-j,--jobs", args->jobs, "runs at a time (default: the number of cores; each run uses 1 thread)")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   study->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
   auto* rep = study->add_subcommand("report", "statistics and figures of a study's finished runs (no training)");
   rep->add_option("--out,dir", args->out, "the study directory")->required();

@@ -172,20 +172,20 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   train->add_option("--resume", args->resume_dir, "continue the run in this directory from its latest checkpoint");
   train->add_option("--preset", args->preset_name, "base preset: report (default) or paper");
   train->add_option("--set", args->overrides, "override a key: --set gamma=0.99 (repeatable)");
-  train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(CLI::NonNegativeNumber);
+  train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(kNonNegative);
   train->add_option("--device", args->device, "cpu, cuda, cuda:N or auto (overrides the config's)");
   train->add_option("--out", args->out, "run directory (default runs/<env>_<noise>_seed<N>_<time>)");
   train->add_option("--render-every", args->render_every,
                     "draw the first test episode every K episodes into RUN/renders/ (GIF)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   train->add_flag("--help-config", args->help_config, "list every config key with defaults and sources");
   train->add_flag("--print-config", args->print_config, "print the effective config as TOML and exit");
   auto* bench = app.add_subcommand("bench", "measure env, acting, update and training speed");
   auto b = std::make_shared<BenchArgs>();
-  bench->add_option("--threads", b->options.threads, "LibTorch intra-op threads")->check(CLI::PositiveNumber);
-  bench->add_option("--seconds", b->options.seconds, "target seconds per measurement")->check(CLI::PositiveNumber);
+  bench->add_option("--threads", b->options.threads, "LibTorch intra-op threads")->check(kPositive);
+  bench->add_option("--seconds", b->options.seconds, "target seconds per measurement")->check(kPositive);
   bench->add_option("--episodes", b->options.end_to_end_episodes, "training episodes of the end-to-end run")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   bench->add_option("--device", b->options.device, "cpu, cuda, cuda:N or auto (update, acting, training)");
   bench->add_flag("--json", b->json, "machine-readable output");
   bench->add_flag("--quick", b->quick, "short measurements (a smoke test)");
