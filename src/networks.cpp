@@ -28,7 +28,7 @@ float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 // y = x W^T + b into y, as torch::nn::Linear computes it (addmm).
 void linear_forward(const torch::nn::Linear& l, const torch::Tensor& x, torch::Tensor& y) {
   sized(y, x.size(0), l->weight.size(0), x);
-  if (fast(x))
+  if (fast(x) && fast(l->weight))
     cpu::linear(ptr(x), ptr(l->weight), ptr(l->bias), ptr(y), x.size(0), x.size(1), y.size(1));
   else
     at::addmm_out(y, l->bias, x, l->weight.t());
@@ -87,7 +87,7 @@ const torch::Tensor& tanh_grad(const torch::Tensor& d, const torch::Tensor& y, t
 // dL/dx of y = x W^T + b for dL/dy = dy, into dx.
 const torch::Tensor& input_grad(const torch::nn::Linear& l, const torch::Tensor& dy, torch::Tensor& dx) {
   sized(dx, dy.size(0), l->weight.size(1), dy);
-  if (fast(dy))
+  if (fast(dy) && fast(l->weight))
     cpu::linear_input_grad(ptr(dy), ptr(l->weight), ptr(dx), dy.size(0), dx.size(1), dy.size(1));
   else
     at::mm_out(dx, dy, l->weight);
