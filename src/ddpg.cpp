@@ -70,12 +70,6 @@ DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t act
   act_input_ = torch::zeros({1, observation_size}, f);
 }
 
-// A buffer shaped like `like`, reallocated only when that shape changes.
-const torch::Tensor& DDPG::sized_like(torch::Tensor& t, const torch::Tensor& like) {
-  if (!t.defined() || t.sizes() != like.sizes() || t.device() != like.device()) t = torch::empty_like(like);
-  return t;
-}
-
 const torch::Tensor& DDPG::one() {
   if (!tape_.one.defined()) tape_.one = torch::ones({}, flat_.actor.options());
   return tape_.one;
@@ -199,7 +193,7 @@ const torch::Tensor& DDPG::critic_targets(const Batch& b, const torch::Tensor& n
     tape_.y = td_target(b.rewards, b.terminals, next_q, config_.gamma, config_.mask_terminals);
     return tape_.y;
   }
-  const auto& y = sized_like(tape_.y, b.rewards);
+  const auto& y = sized_buffer(tape_.y, b.rewards.size(0), 1, b.rewards);
   cpu::td_target(ptr(b.rewards), ptr(b.terminals), ptr(next_q), ptr(y), y.size(0), config_.gamma,
                  config_.mask_terminals);
   return y;
@@ -211,7 +205,7 @@ const torch::Tensor& DDPG::critic_loss_grad(const torch::Tensor& q, const torch:
     tape_.d_q = at::mse_loss_backward(one(), q, y, at::Reduction::Mean);
     return tape_.d_q;
   }
-  const auto& d_q = sized_like(tape_.d_q, q);
+  const auto& d_q = sized_buffer(tape_.d_q, q.size(0), 1, q);
   *ptr(critic_loss_sum_) += cpu::mse_loss_and_grad(ptr(q), ptr(y), ptr(d_q), q.size(0));
   return d_q;
 }

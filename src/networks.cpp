@@ -14,20 +14,13 @@ void init_final_layer(torch::nn::Linear& layer, double bound) {
   layer->bias.uniform_(-bound, bound);
 }
 
-// A [rows, cols] buffer, reallocated only when its shape changes.
-torch::Tensor& sized(torch::Tensor& t, std::int64_t rows, std::int64_t cols, const torch::Tensor& like) {
-  if (!t.defined() || t.size(0) != rows || t.size(1) != cols || t.device() != like.device())
-    t = torch::empty({rows, cols}, like.options());
-  return t;
-}
-
 // Tensors the kernels do not take go through the ATen op, which computes the same bits.
 bool fast(const torch::Tensor& t) { return use_cpu_kernels(t); }
 float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
 // y = x W^T + b into y, as torch::nn::Linear computes it (addmm).
 void linear_forward(const torch::nn::Linear& l, const torch::Tensor& x, torch::Tensor& y) {
-  sized(y, x.size(0), l->weight.size(0), x);
+  sized_buffer(y, x.size(0), l->weight.size(0), x);
   if (fast(x) && fast(l->weight))
     cpu::linear(ptr(x), ptr(l->weight), ptr(l->bias), ptr(y), x.size(0), x.size(1), y.size(1));
   else
@@ -50,7 +43,7 @@ void tanh_in_place(torch::Tensor& x) {
 
 // out = cat(a, b) along columns.
 void cat_columns(const torch::Tensor& a, const torch::Tensor& b, torch::Tensor& out) {
-  sized(out, a.size(0), a.size(1) + b.size(1), a);
+  sized_buffer(out, a.size(0), a.size(1) + b.size(1), a);
   if (fast(a) && fast(b)) {
     cpu::copy_columns(ptr(a), a.size(0), a.size(1), ptr(out), out.size(1), 0);
     cpu::copy_columns(ptr(b), b.size(0), b.size(1), ptr(out), out.size(1), a.size(1));
@@ -66,7 +59,7 @@ bool rows_fast(const torch::Tensor& t) {
 
 // dL/d(pre-activation) of h = relu(x), from dL/dh = d (threshold_backward), into out.
 const torch::Tensor& relu_grad(const torch::Tensor& d, const torch::Tensor& h, torch::Tensor& out) {
-  sized(out, h.size(0), h.size(1), h);
+  sized_buffer(out, h.size(0), h.size(1), h);
   if (rows_fast(d) && fast(h))
     cpu::relu_backward(ptr(d), d.stride(0), ptr(h), ptr(out), h.size(0), h.size(1));
   else
@@ -76,7 +69,7 @@ const torch::Tensor& relu_grad(const torch::Tensor& d, const torch::Tensor& h, t
 
 // The same for y = tanh(x) (tanh_backward).
 const torch::Tensor& tanh_grad(const torch::Tensor& d, const torch::Tensor& y, torch::Tensor& out) {
-  sized(out, y.size(0), y.size(1), y);
+  sized_buffer(out, y.size(0), y.size(1), y);
   if (rows_fast(d) && fast(y))
     cpu::tanh_backward(ptr(d), d.stride(0), ptr(y), ptr(out), y.size(0), y.size(1));
   else
@@ -86,7 +79,7 @@ const torch::Tensor& tanh_grad(const torch::Tensor& d, const torch::Tensor& y, t
 
 // dL/dx of y = x W^T + b for dL/dy = dy, into dx.
 const torch::Tensor& input_grad(const torch::nn::Linear& l, const torch::Tensor& dy, torch::Tensor& dx) {
-  sized(dx, dy.size(0), l->weight.size(1), dy);
+  sized_buffer(dx, dy.size(0), l->weight.size(1), dy);
   if (fast(dy) && fast(l->weight))
     cpu::linear_input_grad(ptr(dy), ptr(l->weight), ptr(dx), dy.size(0), dx.size(1), dy.size(1));
   else
@@ -110,6 +103,12 @@ void linear_weight_grads(torch::nn::Linear& l, const torch::Tensor& x, const tor
 }
 
 }  // namespace
+
+torch::Tensor& sized_buffer(torch::Tensor& t, std::int64_t rows, std::int64_t cols, const torch::Tensor& like) {
+  if (!t.defined() || t.size(0) != rows || t.size(1) != cols || t.device() != like.device())
+    t = torch::empty({rows, cols}, like.options());
+  return t;
+}
 
 bool use_cpu_kernels(const torch::Tensor& t) {
   return t.device().is_cpu() && t.scalar_type() == torch::kFloat32 && t.is_contiguous() && cpu::enabled();

@@ -68,7 +68,6 @@ class DDPG {
   const torch::Tensor& critic_loss_grad(const torch::Tensor& q, const torch::Tensor& y);
   // -mean Q(s, mu(s)) and mean Q(s, a) into the running sums.
   void add_update_stats(const torch::Tensor& q, const torch::Tensor& q_of_actions);
-  static const torch::Tensor& sized_like(torch::Tensor& t, const torch::Tensor& like);
   const torch::Tensor& one();
   const torch::Tensor& minus_mean_grad(std::int64_t n);
 

@@ -60,6 +60,9 @@ struct CriticImpl : torch::nn::Module {
 };
 TORCH_MODULE(Critic);
 
+// t as a [rows, cols] buffer like `like`, reallocated only when its shape or device changes.
+torch::Tensor& sized_buffer(torch::Tensor& t, std::int64_t rows, std::int64_t cols, const torch::Tensor& like);
+
 // Whether t goes to the CPU kernels (cpu_kernels.h) rather than to ATen ops:
 // float32, contiguous, on the CPU, with the kernels on.
 bool use_cpu_kernels(const torch::Tensor& t);
