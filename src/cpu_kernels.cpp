@@ -9,7 +9,6 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
-#include <vector>
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
@@ -342,27 +341,6 @@ KERNEL void linear_one(const float* x, const float* WT, const float* b, float* y
     const float v = b[o] + acc;
     y[o] = relu && v < 0.0f ? 0.0f : v;
   }
-}
-
-bool linear_one_exact(Index in, Index out) {
-  if (!available()) return false;
-  std::vector<float> W(static_cast<std::size_t>(in * out)), WT(W.size()), b(static_cast<std::size_t>(out));
-  std::vector<float> x(static_cast<std::size_t>(in)), y_blas(b.size()), y_one(b.size());
-  std::uint64_t state = 0x9E3779B97F4A7C15ull;
-  auto uniform = [&] {  // xorshift64*, in [-1, 1)
-    state ^= state >> 12, state ^= state << 25, state ^= state >> 27;
-    return static_cast<float>((state * 0x2545F4914F6CDD1Dull) >> 40) / 8388608.0f - 1.0f;
-  };
-  for (auto& w : W) w = uniform();
-  for (auto& v : b) v = uniform();
-  transpose(W.data(), WT.data(), out, in);
-  for (int trial = 0; trial < 4; ++trial) {
-    for (auto& v : x) v = uniform();
-    linear(x.data(), W.data(), b.data(), y_blas.data(), 1, in, out);
-    linear_one(x.data(), WT.data(), b.data(), y_one.data(), in, out, /*relu=*/false);
-    if (std::memcmp(y_blas.data(), y_one.data(), sizeof(float) * y_one.size()) != 0) return false;
-  }
-  return true;
 }
 
 }  // namespace ddpg::cpu

@@ -1,6 +1,7 @@
-// cpu::matches_aten(): each kernel against its ATen op once, on inputs shaped
-// to reach vector tails and every branch of the cascade sum. Costs about a
-// millisecond, the first time the kernels are asked for.
+// The kernels' start-up checks. cpu::matches_aten(): each kernel against its
+// ATen op once, on inputs shaped to reach vector tails and every branch of the
+// cascade sum (about a millisecond, the first time the kernels are asked for).
+// cpu::linear_one_exact(): acting's one-row layer against the BLAS, per shape.
 #include <torch/torch.h>
 
 #include <cstring>
@@ -94,6 +95,20 @@ std::string matches_aten() {
   soft_update(p(soft), p(source), n, 0.001);
   if (!same(expected, soft)) return "soft_update";
   return "";
+}
+
+bool linear_one_exact(Index in, Index out) {
+  if (!available()) return false;
+  const auto W = values({out, in}), b = values({out});
+  auto WT = torch::empty({in, out}), y_blas = torch::empty({out}), y_one = torch::empty({out});
+  transpose(p(W), p(WT), out, in);
+  for (int trial = 0; trial < 4; ++trial) {
+    const auto x = values({in});
+    linear(p(x), p(W), p(b), p(y_blas), 1, in, out);
+    linear_one(p(x), p(WT), p(b), p(y_one), in, out, /*relu=*/false);
+    if (!same(y_blas, y_one)) return false;
+  }
+  return true;
 }
 
 }  // namespace ddpg::cpu
