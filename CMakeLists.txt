@@ -49,8 +49,7 @@ set_target_properties(ddpg_envs PROPERTIES EXPORT_NAME envs POSITION_INDEPENDENT
 add_library(ddpg_core SHARED
   src/build_info.cpp
   src/config.cpp
-  src/cpu_kernels.cpp
-  src/cpu_kernels_check.cpp
+  src/cpu_engine.cpp
   src/networks.cpp
   src/replay_buffer.cpp
   src/exploration.cpp
@@ -70,7 +69,7 @@ target_include_directories(ddpg_core PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ddpg_core
   PUBLIC ddpg_envs ${TORCH_LIBRARIES}
-  PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json ${CMAKE_DL_LIBS})
+  PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json ddpg_dep_blas)
 target_compile_options(ddpg_core PRIVATE -Wall -Wextra)
 target_compile_definitions(ddpg_core PRIVATE
   DDPG_VERSION="${PROJECT_VERSION}"
@@ -80,10 +79,10 @@ set_target_properties(ddpg_core PROPERTIES OUTPUT_NAME ddpg EXPORT_NAME ddpg
 if(DDPG_USE_PCH)
   target_precompile_headers(ddpg_core PRIVATE <torch/torch.h>)
 endif()
-# The kernels must round where ATen's do: no implicit multiply-add fusion
-# (they write std::fma where ATen fuses), and no errno to stop sqrt vectorizing.
-set_source_files_properties(src/cpu_kernels.cpp PROPERTIES
-  COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno"
+# The engine's loops: `#pragma omp simd` reductions, and no errno so that
+# sqrt vectorizes; its own flags cannot share the precompiled header.
+set_source_files_properties(src/cpu_engine.cpp PROPERTIES
+  COMPILE_OPTIONS "-fopenmp-simd;-fno-math-errno"
   SKIP_PRECOMPILE_HEADERS ON)
 
 # ---- the one command-line program --------------------------------------------
@@ -94,7 +93,7 @@ add_executable(ddpg_cli
   src/cli/policy_commands.cpp
   src/cli/render_command.cpp
   src/cli/study_commands.cpp)
-target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml)
+target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml ddpg_dep_json)
 # `ddpg study` draws its figures with matplotlib: Debian's /usr/bin/python3 has it
 # (the first python3 on PATH may not); DDPG_PYTHON overrides at run time.
 find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)

@@ -79,6 +79,37 @@ else()
   endif()
 endif()
 
-ddpg_header_dep(ddpg_dep_toml tomlplusplus tomlplusplus::tomlplusplus toml++/toml.h)
+# toml++ header-only everywhere (Debian also ships it as a shared library, built
+# with its own settings), so that one setting holds on every machine: shortest
+# round-trip float text (std::to_chars) in the TOML we write, 0.95 and not
+# 0.94999999999999996.
+add_library(ddpg_dep_toml INTERFACE)
+find_path(DDPG_TOML_INCLUDE toml++/toml.h HINTS ${DDPG_DEPS_DIR} ${DDPG_DEPS_DIR}/include)
+if(NOT DDPG_TOML_INCLUDE)
+  message(FATAL_ERROR "ddpg: toml++ not found; install libtomlplusplus-dev or run scripts/stage_deps.sh")
+endif()
+target_include_directories(ddpg_dep_toml SYSTEM INTERFACE ${DDPG_TOML_INCLUDE})
+target_compile_definitions(ddpg_dep_toml INTERFACE TOML_HEADER_ONLY=1 TOML_FLOAT_CHARCONV=1)
+message(STATUS "ddpg: toml++: header-only from ${DDPG_TOML_INCLUDE}")
 ddpg_header_dep(ddpg_dep_cli11 CLI11 CLI11::CLI11 CLI/CLI.hpp)
 ddpg_header_dep(ddpg_dep_json nlohmann_json nlohmann_json::nlohmann_json nlohmann/json.hpp)
+
+# The BLAS the CPU engine calls (cpu_engine.cpp: cblas_sgemm): OpenBLAS through
+# its own CMake package (Debian's libopenblas-dev ships one), or a copy staged in
+# DDPG_DEPS_DIR/openblas by scripts/stage_deps.sh (the GPU machine). Debian's
+# LibTorch loads the same libopenblas.so.0, so one OpenBLAS serves both. Without
+# one the build has no engine and every update takes the reference path.
+add_library(ddpg_dep_blas INTERFACE)
+set(DDPG_HAVE_BLAS OFF)
+find_package(OpenBLAS CONFIG QUIET HINTS ${DDPG_DEPS_DIR}/openblas)
+if(OpenBLAS_FOUND AND OpenBLAS_LIBRARIES AND EXISTS "${OpenBLAS_INCLUDE_DIRS}/cblas.h")
+  set(DDPG_HAVE_BLAS ON)
+  target_include_directories(ddpg_dep_blas SYSTEM INTERFACE ${OpenBLAS_INCLUDE_DIRS})
+  target_link_libraries(ddpg_dep_blas INTERFACE ${OpenBLAS_LIBRARIES})
+  target_compile_definitions(ddpg_dep_blas INTERFACE DDPG_HAVE_BLAS=1 DDPG_HAVE_OPENBLAS=1
+                             DDPG_BLAS_NAME="OpenBLAS ${OpenBLAS_VERSION}")
+  message(STATUS "ddpg: CPU engine BLAS: OpenBLAS ${OpenBLAS_VERSION} (${OpenBLAS_LIBRARIES})")
+else()
+  message(WARNING "ddpg: no OpenBLAS found (libopenblas-dev): the CPU engine is left out, updates take the "
+                  "slower reference path")
+endif()

@@ -12,7 +12,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/build_info.h"
-#include "ddpg/cpu_kernels.h"
+#include "ddpg/cpu_engine.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/run_files.h"
@@ -87,21 +87,24 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     rows.push_back({"env steps/s " + id, 1000.0 / t, "steps/s", "random-free fixed action, resets included"});
   }
 
-  // Where the CPU kernels run, each figure also with the ATen ops (the same
-  // bits, cpu_kernels.h): a side-by-side ratio from one sitting.
+  // Where the CPU engine runs, each figure also with the reference update
+  // (autograd + torch::optim::Adam): a side-by-side ratio from one sitting.
   struct Path {
-    bool kernels;
-    std::string suffix;
+    std::string engine, suffix;
   };
-  std::vector<Path> paths{{false, ""}};
-  if (device.is_cpu() && cpu::available()) paths = {{true, ""}, {false, ", ATen ops"}};
+  std::vector<Path> paths{{"reference", ""}};
+  {
+    Config probe = report_preset();
+    DDPG agent(probe, 3, 1, device);
+    if (agent.uses_cpu_engine()) paths = {{"auto", ""}, {"reference", ", reference"}};
+  }
   auto path_note = [&](const Path& p) {
-    return std::string(p.kernels ? "CPU kernels" : device.is_cpu() ? "ATen ops" : "ATen ops on " + device.str());
+    return std::string(p.engine == "auto" ? "CPU engine" : device.is_cpu() ? "reference" : "reference on " + device.str());
   };
 
   Config c = report_preset();
   for (const Path& path : paths) {
-    cpu::set_enabled(path.kernels);
+    c.engine = path.engine;
     torch::manual_seed(0);
     for (int batch : {64, 256}) {
       c.batch_size = batch;
@@ -123,7 +126,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       rows.push_back({"ATen calls per update" + path.suffix,
                       aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }), "calls",
                       "recorded operator calls, nested ones included, sampling included"});
-      if (path.kernels || paths.size() == 1) {
+      if (&path == &paths.front()) {
         const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
         rows.push_back({"replay sample, batch 256", ts * 1e6, "us",
                         device.is_cpu() ? "indices + row copies" : "indices + index_select"});
@@ -131,7 +134,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       std::vector<float> mu(1);
       const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
       rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us", "DDPG::act; " + path_note(path)});
-      // Acting in training: the actor changed since the last action (kernels re-transpose its weights).
+      // Acting in training: right after an in-place change of the actor's weights.
       const double tu = time_per_call(o.seconds / 4, [&] {
         torch::NoGradGuard no_grad;
         agent.actor->linear3->bias.add_(0.0);  // an in-place write, as each update makes
@@ -147,6 +150,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       e.test_episodes = 0;
       e.threads = o.threads;
       e.device = o.device;
+      e.engine = path.engine;
       for (int batch : {256, 64}) {
         e.batch_size = batch;
         const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
@@ -162,7 +166,6 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       }
     }
   }
-  cpu::set_enabled(true);
   return rows;
 }
 

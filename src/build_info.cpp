@@ -1,8 +1,5 @@
 #include "ddpg/build_info.h"
 
-#include "ddpg/cpu_kernels.h"
-
-#include <dlfcn.h>
 #include <link.h>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -17,6 +14,11 @@
 #include <torch/cuda.h>
 #include <torch/version.h>
 
+#include "ddpg/cpu_engine.h"
+#ifdef DDPG_HAVE_OPENBLAS
+#include <cblas.h>
+#endif
+
 #ifndef DDPG_VERSION
 #define DDPG_VERSION "unknown"
 #endif
@@ -27,17 +29,7 @@
 namespace ddpg {
 namespace {
 
-// OpenBLAS's own entry points, looked up at run time: LibTorch may be linked
-// against another BLAS (or none we can see), and we must not require it.
-using GetConfigFn = char* (*)();
-using GetThreadsFn = int (*)();
-using SetThreadsFn = void (*)(int);
-
-template <typename Fn>
-Fn openblas_symbol(const char* name) {
-  return reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, name));
-}
-
+#ifndef DDPG_HAVE_OPENBLAS
 // The path of the first loaded shared object whose name contains "blas".
 std::string loaded_blas_library() {
   std::string found;
@@ -52,6 +44,8 @@ std::string loaded_blas_library() {
   return found;
 }
 
+#endif
+
 }  // namespace
 
 BuildInfo build_info() {
@@ -63,17 +57,15 @@ BuildInfo build_info() {
   info.torch_has_cuda = at::hasCUDA() || torch::cuda::is_available();
   info.cuda_device_count = static_cast<int>(torch::cuda::device_count());
   info.blas_at_configure = DDPG_BLAS_AT_CONFIGURE;
-  if (auto get_config = openblas_symbol<GetConfigFn>("openblas_get_config")) {
-    info.blas_at_runtime = std::string("OpenBLAS ") + get_config();
-  } else {
-    const std::string lib = loaded_blas_library();
-    info.blas_at_runtime = lib.empty() ? "no separate BLAS library loaded (built into LibTorch)"
-                                       : "non-OpenBLAS library " + lib;
-  }
-  if (auto get_threads = openblas_symbol<GetThreadsFn>("openblas_get_num_threads"))
-    info.blas_threads = get_threads();
-  else
-    info.blas_threads = -1;
+#ifdef DDPG_HAVE_OPENBLAS
+  // The OpenBLAS this build links; Debian's LibTorch loads the same one.
+  info.blas_at_runtime = std::string("OpenBLAS ") + openblas_get_config();
+  info.blas_threads = openblas_get_num_threads();
+#else
+  const std::string lib = loaded_blas_library();
+  info.blas_at_runtime = lib.empty() ? "no separate BLAS library loaded (built into LibTorch)" : lib;
+  info.blas_threads = -1;
+#endif
   info.torch_threads = at::get_num_threads();
   return info;
 }
@@ -89,10 +81,13 @@ std::string describe_build() {
   s += "BLAS (loaded): " + b.blas_at_runtime + "\n";
   s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
        (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
-  s += std::string("CPU kernels: ") +
-       (cpu::available() ? "yes (LibTorch's sgemm_ and SLEEF tanh, AVX2 + FMA, the same bits as its ATen ops)"
-                         : "no, the ATen ops run: " + cpu::unavailable_reason()) +
-       "\n";
+#ifdef DDPG_HAVE_BLAS
+  s += "update: the CPU engine on the CPU (" + cpu_engine_build_description() +
+       "); the reference (autograd + torch::optim::Adam) on CUDA or with engine = \"reference\"\n";
+#else
+  s += "update: the reference (autograd + torch::optim::Adam) everywhere: the CPU engine is " +
+       cpu_engine_build_description() + "\n";
+#endif
   return s;
 }
 
@@ -101,7 +96,9 @@ void configure_runtime(int threads) {
   at::set_num_threads(threads);
   // One pool does the work: OpenBLAS threads on top of LibTorch's oversubscribe
   // small machines (2 + 2 threads on 2 cores ran ~10x slower than 1 thread).
-  if (auto set_threads = openblas_symbol<SetThreadsFn>("openblas_set_num_threads")) set_threads(1);
+#ifdef DDPG_HAVE_OPENBLAS
+  openblas_set_num_threads(1);
+#endif
   at::globalContext().setFlushDenormal(true);
 #ifdef __GLIBC__
   // LibTorch's CPU allocator is malloc. glibc serves blocks over 128 KiB (a

@@ -36,6 +36,7 @@ const std::vector<Field>& fields() {
       {"seed", &Config::seed, "seed of every random stream (envs, noise, sampling, init)", "report main.py: 1024"},
       {"device", &Config::device, "cpu, cuda, cuda:N or auto", "report: --cuda off"},
       {"threads", &Config::threads, "LibTorch intra-op threads (1 is fastest for these nets)", "measured, BENCHMARKS.md"},
+      {"engine", &Config::engine, "update path: auto (the CPU engine where it applies) or reference (autograd)", "ours: cpu_engine.h"},
       {"episodes", &Config::episodes, "training episodes after the warm-up", "report main.py --episode 100 (figures: 300)"},
       {"warmup_episodes", &Config::warmup_episodes, "episodes of uniform random actions, stored, no updates", "report main.py --warm-episode 2"},
       {"test_episodes", &Config::test_episodes, "noise-free test episodes at each evaluation", "report main.py --test-episode 10"},
@@ -82,36 +83,38 @@ std::string known_keys() {
   return s;
 }
 
-std::string shortest(double v) {
-  std::string s = fmt::format("{}", v);
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";  // keep it a TOML float
-  return s;
+// Sets t[key] to one field's value as TOML.
+void insert_value(toml::table& t, const char* key, const Config& c, const Member& m) {
+  std::visit(
+      [&](auto member) {
+        const auto& v = c.*member;
+        using T = std::decay_t<decltype(v)>;
+        if constexpr (std::is_same_v<T, std::vector<std::int64_t>>) {
+          toml::array a;
+          for (auto x : v) a.push_back(x);
+          t.insert_or_assign(key, std::move(a));
+        } else if constexpr (std::is_same_v<T, std::uint64_t> || std::is_same_v<T, int>) {
+          t.insert_or_assign(key, static_cast<std::int64_t>(v));
+        } else {
+          t.insert_or_assign(key, v);
+        }
+      },
+      m);
 }
 
-std::string quote(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
+// toml++'s formatter with basic ("double-quoted") strings, as TOML is most often written.
+constexpr auto kTomlFlags = toml::toml_formatter::default_flags & ~toml::format_flags::allow_literal_strings;
+
+std::string toml_text(const toml::node& n) {
+  std::ostringstream os;
+  os << toml::toml_formatter{n, kTomlFlags};
+  return os.str();
 }
 
 std::string value_text(const Config& c, const Member& m) {
-  return std::visit(
-      [&](auto member) -> std::string {
-        const auto& v = c.*member;
-        using T = std::decay_t<decltype(v)>;
-        if constexpr (std::is_same_v<T, std::string>) return quote(v);
-        else if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
-        else if constexpr (std::is_same_v<T, double>) return shortest(v);
-        else if constexpr (std::is_same_v<T, std::vector<std::int64_t>>) {
-          std::string s = "[";
-          for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + std::to_string(v[i]);
-          return s + "]";
-        } else return std::to_string(v);
-      },
-      m);
+  toml::table t;
+  insert_value(t, "v", c, m);
+  return toml_text(*t.get("v"));
 }
 
 [[noreturn]] void bad_type(const std::string& key, const std::string& source, const char* expected) {
@@ -242,17 +245,23 @@ void apply_override(Config& config, const std::string& assignment) {
   std::string value = assignment.substr(eq + 1);
   const Field* f = find_field(key);
   if (!f) throw UsageError(fmt::format("--set: unknown key '{}' (known keys: {})", key, known_keys()));
-  // Bare words and lists are accepted: ou -> "ou", 256,64 -> [256,64].
+  // Bare words and lists are accepted: ou -> "ou", 256,64 -> [256, 64].
   const bool is_string_field = std::holds_alternative<std::string Config::*>(f->member);
   const bool is_list_field = std::holds_alternative<std::vector<std::int64_t> Config::*>(f->member);
-  if (is_string_field && (value.empty() || value.front() != '"')) value = quote(value);
-  if (is_list_field && (value.empty() || value.front() != '[')) value = "[" + value + "]";
-  const toml::table t = parse_toml(key + " = " + value, "--set " + key);
+  toml::table t;
+  if (is_string_field && (value.empty() || (value.front() != '"' && value.front() != '\''))) {
+    t.insert("v", value);
+  } else {
+    if (is_list_field && (value.empty() || value.front() != '[')) value = "[" + value + "]";
+    t = parse_toml("v = " + value, "--set " + key);
+  }
+  const toml::node& node = *t.get("v");
   if (key == "preset") {
-    config = preset(*t.get("preset")->value<std::string>());
+    if (!node.is_string()) bad_type("preset", "--set", "a string");
+    config = preset(*node.value<std::string>());
     return;
   }
-  set_from_node(config, *f, *t.get(key), "--set");
+  set_from_node(config, *f, node, "--set");
 }
 
 void validate(const Config& c, const std::string& source) {
@@ -266,6 +275,7 @@ void validate(const Config& c, const std::string& source) {
   }
   if (c.preset != "report" && c.preset != "paper") fail("preset", "must be report or paper");
   if (c.threads < 1) fail("threads", "must be >= 1");
+  if (c.engine != "auto" && c.engine != "reference") fail("engine", "must be auto or reference, not '" + c.engine + "'");
   if (c.episodes < 1) fail("episodes", "must be >= 1");
   if (c.warmup_episodes < 0) fail("warmup_episodes", "must be >= 0");
   if (c.test_episodes < 0) fail("test_episodes", "must be >= 0");
@@ -308,7 +318,7 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 
 bool resume_may_change(const std::string& key) {
   return key == "episodes" || key == "checkpoint_every" || key == "keep_checkpoints" || key == "device" ||
-         key == "threads";
+         key == "threads" || key == "engine";
 }
 
 std::string value_text(const Config& c, const std::string& key) {
@@ -323,9 +333,9 @@ bool is_list_key(const std::string& key) {
 }
 
 std::string to_toml(const Config& c) {
-  std::string s;
-  for (const auto& f : fields()) s += fmt::format("{} = {}\n", f.key, value_text(c, f.member));
-  return s;
+  toml::table t;
+  for (const auto& f : fields()) insert_value(t, f.key, c, f.member);
+  return toml_text(t) + "\n";
 }
 
 std::string config_reference() {

@@ -333,12 +333,9 @@ void Trainer::save_checkpoint() {
   auto write = [&](const std::string& tmp) {
     torch::serialize::OutputArchive archive;
     archive.write("state_json", c10::IValue(state.dump()));
-    agent_.save_networks(archive);
-    torch::serialize::OutputArchive actor_opt, critic_opt;
-    agent_.actor_optimizer->save(actor_opt);
-    agent_.critic_optimizer->save(critic_opt);
-    archive.write("actor_optimizer", actor_opt);
-    archive.write("critic_optimizer", critic_opt);
+    torch::serialize::OutputArchive agent;
+    agent_.save_state(agent);
+    archive.write("agent", agent);
     torch::serialize::OutputArchive replay;
     replay.write("states", replay_.states, true);
     replay.write("actions", replay_.actions, true);
@@ -347,7 +344,6 @@ void Trainer::save_checkpoint() {
     replay.write("terminals", replay_.terminals, true);
     archive.write("replay", replay);
     archive.write("torch_rng", at::detail::getDefaultCPUGenerator().get_state(), true);
-    archive.write("update_stats", agent_.update_stats_state(), true);
     try {
       archive.save_to(tmp);
     } catch (const c10::Error& e) {
@@ -365,12 +361,9 @@ void Trainer::load_checkpoint(const std::string& file) {
     c10::IValue json;
     archive.read("state_json", json);
     state = nlohmann::json::parse(json.toStringRef());
-    agent_.load_networks(archive);
-    torch::serialize::InputArchive actor_opt, critic_opt, replay;
-    archive.read("actor_optimizer", actor_opt);
-    archive.read("critic_optimizer", critic_opt);
-    agent_.actor_optimizer->load(actor_opt);
-    agent_.critic_optimizer->load(critic_opt);
+    torch::serialize::InputArchive agent, replay;
+    archive.read("agent", agent);
+    agent_.load_state(agent);
     archive.read("replay", replay);
     torch::NoGradGuard no_grad;
     for (auto [name, tensor] : {std::pair{"states", &replay_.states}, std::pair{"actions", &replay_.actions},
@@ -381,12 +374,10 @@ void Trainer::load_checkpoint(const std::string& file) {
       if (t.sizes() != tensor->sizes()) throw Error(std::string("replay tensor '") + name + "' has the wrong shape");
       tensor->copy_(t);
     }
-    torch::Tensor rng, stats;
+    torch::Tensor rng;
     archive.read("torch_rng", rng, true);
     at::Generator generator = at::detail::getDefaultCPUGenerator();
     generator.set_state(rng.to(torch::kCPU));
-    archive.read("update_stats", stats, true);
-    agent_.set_update_stats_state(stats);
   } catch (const c10::Error& e) {
     throw Error("cannot read checkpoint '" + file + "': " + e.what_without_backtrace());
   }

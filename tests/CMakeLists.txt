@@ -29,7 +29,7 @@ add_executable(ddpg_tests
   ddpg_test.cpp
   policy_test.cpp
   statistics_test.cpp
-  cpu_kernels_test.cpp)
+  cpu_engine_test.cpp)
 target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_dep_toml GTest::gtest_main)
 target_compile_definitions(ddpg_tests PRIVATE DDPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(DDPG_USE_PCH)

@@ -30,23 +30,24 @@ class BadInput(unittest.TestCase):
         self.assertIn("BLAS", r.stdout)
 
     def test_bench_json(self):
-        # The smoke-sized bench: every figure present and positive, both paths where the kernels run.
+        # The smoke-sized bench: every figure present and positive, both paths where the CPU engine runs.
         import json
         r = harness.ddpg("bench", "--quick", "--json", check=True)
         d = json.loads(r.stdout)
         self.assertEqual(d["threads"], 1)
-        self.assertIn("cpu_kernels", d)
+        # Debian's LibTorch with OpenBLAS: the engine must run (a broken engine must not hide as "reference").
+        self.assertTrue(d["cpu_engine"], d["engine"])
         values = {row["name"]: row["value"] for row in d["results"]}
         for name in ["env steps/s Pendulum-v1", "update, batch 64", "update, batch 256", "actor forward, 1 observation",
                      "train Pendulum-v1, report preset", "train Pendulum-v1, batch 64"]:
             self.assertGreater(values[name], 0, name)
-        if d["cpu_kernels"]:
-            self.assertIn("update, batch 64, ATen ops", values)
-            # The kernels' update makes only the one narrow() view through ATen.
-            self.assertLess(values["ATen calls per update"], 10)
-            self.assertGreater(values["ATen calls per update, ATen ops"], 100)
+        self.assertIn("update, batch 64, reference", values)
+        # The engine's update makes no ATen call at all; the reference's autograd hundreds.
+        self.assertEqual(values["ATen calls per update"], 0)
+        self.assertGreater(values["ATen calls per update, reference"], 100)
+        self.assertIn("CPU engine (cblas_sgemm from OpenBLAS", d["engine"])
         r = harness.ddpg("--version", check=True)
-        self.assertIn("CPU kernels: " + ("yes" if d["cpu_kernels"] else "no"), r.stdout)
+        self.assertIn("update: the CPU engine on the CPU (cblas_sgemm from OpenBLAS", r.stdout)
         self.expect_error(["bench", "--threads", "0"], "--threads", "must be > 0, got 0")
         self.expect_error(["bench", "--seconds", "-1"], "--seconds", "must be > 0, got -1")
         self.expect_error(["bench", "--device", "tpu"], "unknown device 'tpu'")

@@ -134,9 +134,12 @@ TEST(DDPG, SaveAndLoadRestoresAllFourNetworks) {
   EXPECT_FALSE(torch::equal(b.actor_target->linear1->weight, target_before));
 }
 
+// The reference path acts through forward() itself (the engine's acting: cpu_engine_test.cpp).
 TEST(DDPG, ActMatchesActorForward) {
   torch::manual_seed(6);
-  DDPG agent(small_config(), 3, 1, torch::kCPU);
+  Config c = small_config();
+  c.engine = "reference";
+  DDPG agent(c, 3, 1, torch::kCPU);
   const float obs[3] = {0.1f, -0.5f, 2.0f};
   float a = 0;
   agent.act(obs, &a);

@@ -83,44 +83,20 @@ TEST(Networks, SoftUpdateArithmetic) {
   for (std::size_t i = 0; i < t.size(); ++i) EXPECT_TRUE(torch::equal(other->parameters()[i], s[i]));
 }
 
-// Flat storage: the layers' tensors and grads are views into one tensor each,
-// values survive flattening, gradients land in the flat buffer, and the flat
-// soft update equals the per-tensor one bit for bit.
-TEST(Networks, FlattenedParametersAreViewsOfOneTensor) {
-  torch::manual_seed(6);
-  Critic critic(3, 1, std::vector<std::int64_t>{8, 4});
-  std::vector<torch::Tensor> before;
-  for (const auto& p : critic->parameters()) before.push_back(p.detach().clone());
-  torch::Tensor values, grads;
-  flatten_parameters(*critic, values, &grads);
-  const auto params = critic->parameters();
-  std::int64_t n = 0;
-  for (std::size_t i = 0; i < params.size(); ++i) {
-    EXPECT_TRUE(torch::equal(params[i], before[i])) << i;
-    EXPECT_EQ(params[i].data_ptr<float>(), values.data_ptr<float>() + n) << i;
-    EXPECT_EQ(params[i].grad().data_ptr<float>(), grads.data_ptr<float>() + n) << i;
-    n += params[i].numel();
-  }
-  EXPECT_EQ(values.numel(), n);
-  const auto s = torch::randn({5, 3}), a = torch::randn({5, 1});
-  critic->forward(s, a).sum().backward();
-  EXPECT_GT(grads.abs().sum().item<float>(), 0.0f);  // backward accumulated into the flat buffer
-  {
-    torch::NoGradGuard ng;
-    values.zero_();
-  }
-  EXPECT_EQ(critic->forward(s, a).abs().sum().item<float>(), 0.0f);  // the layers read the flat tensor
-
-  Critic t1(3, 1, std::vector<std::int64_t>{8, 4}), t2(3, 1, std::vector<std::int64_t>{8, 4});
-  Critic src(3, 1, std::vector<std::int64_t>{8, 4});
-  hard_update(*t2, *t1);
-  torch::Tensor flat_t2, flat_src;
-  flatten_parameters(*t2, flat_t2);
-  flatten_parameters(*src, flat_src);
-  soft_update(*t1, *src, 0.01);
-  soft_update(flat_t2, flat_src, 0.01);
-  for (std::size_t i = 0; i < t1->parameters().size(); ++i)
-    EXPECT_TRUE(torch::equal(t1->parameters()[i], t2->parameters()[i])) << i;
+// layers() lists the registered layers in order, with the activations forward() applies
+// (cpu_engine_test.cpp checks that the engine computes the same function from it).
+TEST(Networks, LayersDescribeTheRegisteredModules) {
+  Actor actor(3, 1);
+  const auto a = actor->layers();
+  ASSERT_EQ(a.layers.size(), 3u);
+  EXPECT_EQ(a.layers[0].linear.get(), actor->linear1.get());
+  EXPECT_EQ(a.layers[2].linear.get(), actor->linear3.get());
+  EXPECT_EQ(a.layers[2].activation, Activation::kTanh);
+  EXPECT_EQ(a.second_input_layer, -1);
+  Critic report(3, 1), paper(3, 1, std::vector<std::int64_t>{400, 300}, 2);
+  EXPECT_EQ(report->layers().second_input_layer, 0);
+  EXPECT_EQ(paper->layers().second_input_layer, 1);
+  EXPECT_EQ(report->layers().layers[2].activation, Activation::kNone);
 }
 
 }  // namespace

@@ -80,9 +80,10 @@ class Train(unittest.TestCase):
         self.assertEqual(len(printed), 3)
         for p, f in zip(printed, final):
             self.assertAlmostEqual(p, f, places=3)
+        # The policy file runs LibTorch's ops and the trained agent the CPU engine: the same up to float rounding.
         from_csv = [float(x["return"]) for x in read_csv(csv_path)]
         for c, f in zip(from_csv, final):
-            self.assertAlmostEqual(c, f, places=6)
+            self.assertAlmostEqual(c, f, delta=1e-6 * abs(f))
         m = re.search(r"mean (-?[\d.]+)\s+std ([\d.]+)\s+min (-?[\d.]+)\s+max (-?[\d.]+)", r.stdout)
         self.assertIsNotNone(m, r.stdout)
         self.assertAlmostEqual(float(m.group(1)), sum(final) / 3, places=3)

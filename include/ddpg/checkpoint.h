@@ -12,8 +12,8 @@
 
 namespace ddpg {
 
-// 2: Adam state is per network (one flat parameter tensor), no longer per tensor.
-inline constexpr int kCheckpointFormatVersion = 2;
+// 3: Adam state per parameter tensor again (the report's optimizers), the agent's state as one part.
+inline constexpr int kCheckpointFormatVersion = 3;
 
 std::uint64_t fnv1a64_file(const std::string& path);
 // Writes through `write(temporary_path)`, fsyncs, renames to `path`, fsyncs the directory.

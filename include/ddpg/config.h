@@ -18,6 +18,7 @@ struct Config {
   std::uint64_t seed = 1024;
   std::string device = "cpu";
   int threads = 1;
+  std::string engine = "auto";  // auto: the CPU engine where it applies (cpu_engine.h); reference
 
   // Budget
   int episodes = 100;

@@ -3,8 +3,8 @@
 // reinforcement learning", Algorithm 1): actor, critic, their target copies,
 // Adam for each, and the update.
 #include <cstdint>
+#include <memory>
 #include <string>
-#include <vector>
 
 #include <torch/optim/adam.h>
 #include <torch/serialize/archive.h>
@@ -15,10 +15,12 @@
 
 namespace ddpg {
 
+class CpuEngine;
+
 // The critic's regression target: y = r + gamma * Q'(s', mu'(s')), times (1 - terminated) when masking true
 // terminals. The report's code never masks (mask_terminals = false).
 torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& terminals,
-                            const torch::Tensor& next_q, double gamma, bool mask_terminals);
+                        const torch::Tensor& next_q, double gamma, bool mask_terminals);
 
 // Means over the updates since the last take_update_stats().
 struct UpdateStats {
@@ -28,10 +30,25 @@ struct UpdateStats {
   double mean_q = 0.0;       // mean Q(s, a) of the sampled batches
 };
 
+// The running float32 sums behind UpdateStats, kept on the training device
+// (no host synchronization inside an update).
+struct UpdateSums {
+  torch::Tensor critic_loss, actor_loss, q;
+  std::int64_t count = 0;
+};
+
+// torch::optim::Adam's state for one parameter (step count, moments). Adam
+// creates it in its first step(); DDPG creates it up front as that step would
+// (step 0, zero moments), so that both update paths and every checkpoint see it.
+torch::optim::AdamParamState& adam_state(torch::optim::Adam& optimizer, const torch::Tensor& parameter);
+
 class DDPG {
  public:
   DDPG(const Config& config, std::int64_t observation_size, std::int64_t action_size,
        torch::Device device);
+  ~DDPG();
+  DDPG(const DDPG&) = delete;
+  DDPG& operator=(const DDPG&) = delete;
 
   // mu(s) for one observation, noise-free, in the actor's output units.
   void act(const float* observation, float* action);
@@ -40,63 +57,39 @@ class DDPG {
   // step against the just-updated critic, soft update of both targets.
   void update(const Batch& batch);
   UpdateStats take_update_stats();
-  // The running sums behind take_update_stats(), for checkpoints: float64 [critic, actor, q, count].
-  torch::Tensor update_stats_state() const;
-  void set_update_stats_state(const torch::Tensor& state);
 
-  // All four networks in one file; load() restores them into this agent.
+  // All four networks in one file (agent.pt); load() restores them into this agent.
   void save(const std::string& path) const;
   void load(const std::string& path);
-  // The same into / from an archive (checkpoints hold them beside other state).
   void save_networks(torch::serialize::OutputArchive& archive) const;
   void load_networks(torch::serialize::InputArchive& archive);
+  // Everything an exact resume needs: the networks, both optimizers, the running sums.
+  void save_state(torch::serialize::OutputArchive& archive) const;
+  void load_state(torch::serialize::InputArchive& archive);
+
+  // Which update runs: the CPU engine (cpu_engine.h) or the reference below, and why.
+  bool uses_cpu_engine() const { return engine_ != nullptr; }
+  const std::string& engine_reason() const { return engine_reason_; }
 
   const Config& config() const { return config_; }
   torch::Device device() const { return device_; }
+  std::int64_t observation_size() const { return observation_size_; }
+  std::int64_t action_size() const { return action_size_; }
 
   Actor actor{nullptr}, actor_target{nullptr};
   Critic critic{nullptr}, critic_target{nullptr};
-  // Each over one flat tensor holding all of its network's parameters.
   std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
 
  private:
-  void flatten_networks();
-  void act_with_kernels(const float* observation, float* action);
-  // Steps of update() that have a CPU-kernel and an ATen form (the same bits).
-  const torch::Tensor& critic_targets(const Batch& b, const torch::Tensor& next_q);
-  // dL/dQ of the critic's MSE loss; adds L to the running sum.
-  const torch::Tensor& critic_loss_grad(const torch::Tensor& q, const torch::Tensor& y);
-  // -mean Q(s, mu(s)) and mean Q(s, a) into the running sums.
-  void add_update_stats(const torch::Tensor& q, const torch::Tensor& q_of_actions);
-  const torch::Tensor& one();
-  const torch::Tensor& minus_mean_grad(std::int64_t n);
+  void record(const torch::Tensor& critic_loss, const torch::Tensor& actor_loss, const torch::Tensor& q);
 
-  // The update's activations, kept from each forward pass for its backward pass.
-  struct {
-    ActorActivations next_actor, actor, acting;
-    CriticActivations next_critic, critic, actor_critic;
-    torch::Tensor one, minus_mean, y, d_q;
-  } tape_;
-
-  // Every network's parameters live in one contiguous tensor (flatten_parameters);
-  // the trained networks' gradients too.
-  struct {
-    torch::Tensor actor, actor_grad, critic, critic_grad, actor_target, critic_target;
-  } flat_;
   Config config_;
   std::int64_t observation_size_, action_size_;
   torch::Device device_;
-  // Running sums kept on the device: no host sync inside update().
-  torch::Tensor critic_loss_sum_, actor_loss_sum_, q_sum_;
-  std::int64_t updates_since_stats_ = 0;
-  torch::Tensor act_input_;
-  // Acting through cpu::linear_one: the actor's weights transposed, and
-  // which parameter versions they were transposed from.
-  struct {
-    std::vector<float> wt[3], h1, h2;
-    std::vector<std::int64_t> key, key_now;
-    std::vector<bool> exact;  // per layer: cpu::linear_one_exact
-  } acting_;
+  UpdateSums sums_;
+  torch::Tensor act_input_;  // acting on a device: the observation's reused home there
+  std::unique_ptr<CpuEngine> engine_;
+  std::string engine_reason_;
 };
 
 }  // namespace ddpg

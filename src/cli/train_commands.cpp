@@ -7,11 +7,13 @@
 #include <iostream>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "commands.h"
 #include "ddpg/bench.h"
 #include "ddpg/build_info.h"
-#include "ddpg/cpu_kernels.h"
+#include "ddpg/cpu_engine.h"
+#include "ddpg/ddpg.h"
 #include "ddpg/config.h"
 #include "ddpg/errors.h"
 #include "ddpg/run_files.h"
@@ -135,18 +137,26 @@ int run_bench(const BenchArgs& args) {
   }
   const auto rows = run_benchmarks(o);
   const BuildInfo b = build_info();
+  Config probe = report_preset();
+  probe.device = o.device;
+  const DDPG agent(probe, 3, 1, resolve_device(o.device));
+  const std::string engine = agent.uses_cpu_engine() ? "CPU engine (" + cpu_engine_build_description() + ")"
+                                                     : "reference: the CPU engine does not run because " + agent.engine_reason();
   if (args.json) {
-    std::string s = fmt::format(
-        "{{\n  \"torch\": \"{}\",\n  \"blas\": \"{}\",\n  \"cpu_kernels\": {},\n  \"threads\": {},\n  \"device\": \"{}\",\n  \"results\": [\n",
-        b.torch_version, b.blas_at_runtime, cpu::available() ? "true" : "false", o.threads, o.device);
-    for (std::size_t i = 0; i < rows.size(); ++i)
-      s += fmt::format("    {{\"name\": \"{}\", \"value\": {}, \"unit\": \"{}\"}}{}\n", rows[i].name, rows[i].value,
-                       rows[i].unit, i + 1 < rows.size() ? "," : "");
-    std::cout << s << "  ]\n}\n";
+    nlohmann::json j;
+    j["torch"] = b.torch_version;
+    j["blas"] = b.blas_at_runtime;
+    j["cpu_engine"] = agent.uses_cpu_engine();
+    j["engine"] = engine;
+    j["threads"] = o.threads;
+    j["device"] = o.device;
+    j["results"] = nlohmann::json::array();
+    for (const auto& r : rows) j["results"].push_back({{"name", r.name}, {"value", r.value}, {"unit", r.unit}});
+    std::cout << j.dump(2) << "\n";
     return 0;
   }
-  std::cout << fmt::format("LibTorch {}, BLAS: {}, CPU kernels: {}, threads: {}, device: {}\n\n", b.torch_version,
-                           b.blas_at_runtime, cpu::available() ? "yes" : "no", o.threads, o.device);
+  std::cout << fmt::format("LibTorch {}, BLAS: {}, update: {}, threads: {}, device: {}\n\n", b.torch_version,
+                           b.blas_at_runtime, engine, o.threads, o.device);
   std::cout << fmt::format("| {:<46} | {:>12} | {:<8} | {} |\n|{:-<48}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
                            "unit", "note", "", "", "", "");
   for (const auto& r : rows)

@@ -1,0 +1,423 @@
+// The CPU engine against the reference (LibTorch ops, autograd, torch::optim::Adam).
+//
+// The two compute the same math in float32 with different summation orders, so
+// they agree up to rounding, not bit for bit. The budgets, and why:
+// - A layer's forward pass, given the same inputs: each output is a sum of
+//   in + 1 products, and any float32 evaluation order of such a sum is within
+//   gamma_k = k u / (1 - k u) (u = 2^-24) of the exact value times the sum of
+//   the terms' magnitudes (Higham, Accuracy and Stability, sec. 3.1); two such
+//   evaluations are within twice that. Through a network the bound propagates:
+//   an input error e becomes |W| e, ReLU and tanh are 1-Lipschitz, tanh itself
+//   rounds to within a few ulps. The gradients of a layer likewise.
+// - A whole network's gradients, and Adam: measured against the same
+//   computation in float64 (exact, to float32's eyes), the engine's error must
+//   be at most 4 times the reference's own float32 error, plus 8 u of the
+//   value's size. Both are float32 evaluations of one formula, so their errors
+//   are of one order.
+// - Whole agents: see same_training() below.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <limits>
+#include <map>
+#include <sstream>
+
+#include "ddpg/cpu_engine.h"
+#include "ddpg/ddpg.h"
+
+namespace ddpg {
+namespace {
+
+constexpr double kU = 0x1.0p-24;  // float32 unit roundoff
+double gamma_k(double k) { return k * kU / (1 - k * kU); }
+
+float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
+torch::Tensor f64(const torch::Tensor& t) { return t.detach().to(torch::kFloat64); }
+
+// Every element of `actual` within `bound` (same shape) of `expected`.
+::testing::AssertionResult within(const torch::Tensor& actual, const torch::Tensor& expected, const torch::Tensor& bound) {
+  const auto diff = (f64(actual) - f64(expected)).abs();
+  const auto over = diff > f64(bound);
+  if (!over.any().item<bool>()) return ::testing::AssertionSuccess();
+  const auto i = (diff - f64(bound)).argmax().item<std::int64_t>();
+  return ::testing::AssertionFailure() << over.sum().item<std::int64_t>() << " of " << diff.numel()
+                                       << " elements outside the rounding budget; worst: element " << i << " differs by "
+                                       << diff.reshape(-1)[i].item<double>() << ", budget "
+                                       << f64(bound).reshape(-1)[i].item<double>();
+}
+
+// The engine's error against the float64 value is at most 4 times the reference's plus 8 u of its size (top comment).
+::testing::AssertionResult as_accurate(const torch::Tensor& engine, const torch::Tensor& reference, const torch::Tensor& exact) {
+  const double e_engine = (f64(engine) - exact).norm().item<double>();
+  const double e_reference = (f64(reference) - exact).norm().item<double>();
+  const double budget = 4 * e_reference + 8 * kU * exact.norm().item<double>();
+  if (e_engine <= budget) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "engine error " << e_engine << " > budget " << budget
+                                       << " (the reference's own float32 error is " << e_reference << ")";
+}
+
+// Forward budget of one layer y = act(x W^T + b) given input error bound e_in (top comment).
+torch::Tensor layer_budget(const torch::Tensor& x, const torch::Tensor& W, const torch::Tensor& b, const torch::Tensor& e_in,
+                           const torch::Tensor& y, Activation a) {
+  const auto Wa = f64(W).abs();
+  auto e = e_in.mm(Wa.t()) + 2 * gamma_k(static_cast<double>(W.size(1) + 1)) * ((f64(x).abs() + e_in).mm(Wa.t()) + f64(b).abs());
+  if (a == Activation::kTanh) e = e + 4 * kU * f64(y).abs();
+  return e;
+}
+
+cpu::Mlp::Tape run_forward(cpu::Mlp& net, const torch::Tensor& x, const torch::Tensor& second) {
+  cpu::Mlp::Tape tape;
+  net.forward(ptr(x), second.defined() ? ptr(second) : nullptr, x.size(0), tape);
+  return tape;
+}
+
+torch::Tensor output_of(const cpu::Mlp::Tape& tape, std::int64_t rows, std::int64_t cols) {
+  return torch::from_blob(const_cast<float*>(tape.out()), {rows, cols}, torch::kFloat32).clone();
+}
+
+class CpuEngine : public ::testing::Test {
+ protected:
+  void SetUp() override { torch::manual_seed(7); }
+};
+
+TEST_F(CpuEngine, RunsOnThisBuildAndSaysWhyNotWhenItDoesNot) {
+  DDPG agent(Config{}, 3, 1, torch::kCPU);
+  EXPECT_TRUE(agent.uses_cpu_engine()) << "the CPU engine must run on this build: " << agent.engine_reason()
+                                       << " (" << cpu_engine_build_description() << ")";
+  Config reference;
+  reference.engine = "reference";
+  DDPG ref(reference, 3, 1, torch::kCPU);
+  EXPECT_FALSE(ref.uses_cpu_engine());
+  EXPECT_NE(ref.engine_reason().find("engine = \"reference\""), std::string::npos) << ref.engine_reason();
+}
+
+TEST_F(CpuEngine, OneLayerForwardWithinTheRoundingBudget) {
+  torch::NoGradGuard no_grad;
+  for (auto [rows, in, out] : std::vector<std::array<std::int64_t, 3>>{
+           {256, 4, 256}, {256, 256, 64}, {256, 64, 1}, {64, 401, 300}, {100, 3, 37}, {1, 3, 256}}) {
+    for (auto act : {Activation::kNone, Activation::kRelu, Activation::kTanh}) {
+      SCOPED_TRACE(testing::Message() << rows << "x" << in << " -> " << out << " activation " << static_cast<int>(act));
+      torch::nn::Linear linear(in, out);
+      cpu::Mlp net({{{linear, act}}}, 0, false);
+      const auto x = torch::randn({rows, in});
+      const auto y = output_of(run_forward(net, x, {}), rows, out);
+      auto expected = at::addmm(linear->bias, x, linear->weight.t());
+      if (act == Activation::kRelu) expected = expected.relu();
+      if (act == Activation::kTanh) expected = expected.tanh();
+      EXPECT_TRUE(within(y, expected,
+                         layer_budget(x, linear->weight, linear->bias, torch::zeros({rows, in}, torch::kFloat64), expected, act)));
+    }
+  }
+}
+
+TEST_F(CpuEngine, OneLayerBackwardWithinTheRoundingBudget) {
+  torch::NoGradGuard no_grad;
+  for (auto [rows, in, out] : std::vector<std::array<std::int64_t, 3>>{{256, 4, 256}, {256, 256, 64}, {64, 401, 300}, {100, 3, 37}}) {
+    SCOPED_TRACE(testing::Message() << rows << "x" << in << " -> " << out);
+    torch::nn::Linear linear(in, out);
+    cpu::Mlp net({{{linear, Activation::kNone}}, /*second_input_layer=*/0}, /*second_input_size=*/1, true);
+    const auto x = torch::randn({rows, in - 1}), a = torch::randn({rows, 1}), dy = torch::randn({rows, out});
+    const auto tape = run_forward(net, x, a);
+    cpu::Mlp::Scratch scratch;
+    auto d_a = torch::empty({rows, 1});
+    net.backward(tape, ptr(dy), rows, /*weight_grads=*/true, ptr(d_a), scratch);
+    const auto xa = torch::cat({x, a}, 1);
+    const auto dW = torch::from_blob(net.layers[0].dW.data(), {out, in}).clone();
+    const auto db = torch::from_blob(net.layers[0].db.data(), {out}).clone();
+    // dW = dy^T x: sums over the rows; db: column sums; dx = dy W: sums over the outputs.
+    EXPECT_TRUE(within(dW, dy.t().mm(xa), 2 * gamma_k(static_cast<double>(rows)) * f64(dy).abs().t().mm(f64(xa).abs())));
+    EXPECT_TRUE(within(db, dy.sum(0), 2 * gamma_k(static_cast<double>(rows)) * f64(dy).abs().sum(0)));
+    const auto dx = dy.mm(linear->weight);
+    EXPECT_TRUE(within(d_a, dx.narrow(1, in - 1, 1),
+                       (2 * gamma_k(static_cast<double>(out)) * f64(dy).abs().mm(f64(linear->weight).abs())).narrow(1, in - 1, 1)));
+  }
+}
+
+// The networks as the engine computes them from layers(), against their forward():
+// the propagated forward budget, and gradients as accurate as autograd's own.
+TEST_F(CpuEngine, NetworksMatchTheirForwardAndAutograd) {
+  const std::int64_t rows = 64, obs = 3, act = 2;
+  Actor actor(obs, act, std::vector<std::int64_t>{256, 64});
+  Critic critic1(obs, act, std::vector<std::int64_t>{256, 64}, 1), critic2(obs, act, std::vector<std::int64_t>{400, 300}, 2, 3e-3);
+  const auto s = torch::randn({rows, obs}), a = torch::rand({rows, act}) * 2 - 1;
+
+  // The actor: forward budget layer by layer, on the reference's activations.
+  {
+    cpu::Mlp net(actor->layers(), 0, true);
+    const auto tape = run_forward(net, s, {});
+    torch::NoGradGuard no_grad;
+    auto x = s;
+    auto e = torch::zeros({rows, obs}, torch::kFloat64);
+    const auto layers = actor->layers().layers;
+    for (std::size_t l = 0; l < layers.size(); ++l) {
+      auto y = at::addmm(layers[l].linear->bias, x, layers[l].linear->weight.t());
+      y = layers[l].activation == Activation::kRelu ? y.relu() : y.tanh();
+      e = layer_budget(x, layers[l].linear->weight, layers[l].linear->bias, e, y, layers[l].activation);
+      x = y;
+    }
+    EXPECT_TRUE(within(output_of(tape, rows, act), actor->forward(s), e));
+  }
+  // Gradients of every network against autograd, in float32 and in float64.
+  auto check_gradients = [&](torch::nn::Module& module, const LayerStack& stack, std::int64_t second_size,
+                             const std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&)>& forward,
+                             const torch::Tensor& second) {
+    cpu::Mlp net(stack, second_size, true);
+    const auto tape = run_forward(net, s, second);
+    const std::int64_t out = stack.layers.back().linear->weight.size(0);
+    const auto d_out = torch::randn({rows, out});
+    cpu::Mlp::Scratch scratch;
+    auto d_second = torch::zeros({rows, std::max<std::int64_t>(second_size, 1)});
+    net.backward(tape, ptr(d_out), rows, true, second_size ? ptr(d_second) : nullptr, scratch);
+
+    auto autograd = [&](torch::ScalarType type) {
+      module.to(type);
+      for (auto& p : module.parameters()) p.mutable_grad() = torch::Tensor();
+      auto sec = second.defined() ? second.to(type).clone().requires_grad_(true) : torch::Tensor();
+      const auto y = forward(s.to(type), sec);
+      (y * d_out.to(type)).sum().backward();
+      std::vector<torch::Tensor> grads;
+      for (const auto& p : module.parameters()) grads.push_back(p.grad().clone());
+      if (sec.defined()) grads.push_back(sec.grad().clone());
+      module.to(torch::kFloat32);
+      return grads;
+    };
+    const auto exact = autograd(torch::kFloat64);
+    const auto reference = autograd(torch::kFloat32);
+    std::size_t i = 0;
+    for (auto& l : net.layers) {
+      SCOPED_TRACE(testing::Message() << "layer " << i / 2);
+      EXPECT_TRUE(as_accurate(torch::from_blob(l.dW.data(), {l.out, l.in}), reference[i], exact[i]));
+      EXPECT_TRUE(as_accurate(torch::from_blob(l.db.data(), {l.out}), reference[i + 1], exact[i + 1]));
+      i += 2;
+    }
+    if (second_size) EXPECT_TRUE(as_accurate(d_second, reference[i], exact[i])) << "d(second input)";
+    // And the output against float64 too (a different check from the budget above: all networks).
+    torch::NoGradGuard no_grad;
+    const auto y32 = forward(s, second);
+    module.to(torch::kFloat64);
+    const auto y64 = forward(s.to(torch::kFloat64), second.defined() ? second.to(torch::kFloat64) : torch::Tensor());
+    module.to(torch::kFloat32);
+    EXPECT_TRUE(as_accurate(output_of(tape, rows, out), y32, y64)) << "forward";
+  };
+  check_gradients(*actor, actor->layers(), 0, [&](const torch::Tensor& x, const torch::Tensor&) { return actor->forward(x); }, {});
+  for (Critic* c : {&critic1, &critic2}) {
+    SCOPED_TRACE(testing::Message() << "critic, action at layer " << (*c)->action_layer);
+    check_gradients(**c, (*c)->layers(), act, [&](const torch::Tensor& x, const torch::Tensor& u) { return (*c)->forward(x, u); }, a);
+  }
+}
+
+TEST_F(CpuEngine, AdamAndSoftUpdateMatchLibTorch) {
+  for (double weight_decay : {0.0, 1e-2}) {
+    SCOPED_TRACE(testing::Message() << "weight decay " << weight_decay);
+    const auto start = torch::randn({1000});
+    const torch::optim::AdamOptions options = torch::optim::AdamOptions(1e-3).weight_decay(weight_decay);
+    auto run_libtorch = [&](torch::ScalarType type) {
+      auto p = start.to(type).clone().requires_grad_(true);
+      torch::optim::Adam adam({p}, options);
+      for (int step = 1; step <= 20; ++step) {
+        torch::manual_seed(step);
+        p.mutable_grad() = torch::randn({1000}).to(type) * 1e-2;
+        adam.step();
+      }
+      return p.detach();
+    };
+    auto p = start.clone(), m = torch::zeros({1000}), v = torch::zeros({1000});
+    for (int step = 1; step <= 20; ++step) {
+      torch::manual_seed(step);
+      const auto g = torch::randn({1000}) * 1e-2;
+      cpu::adam(ptr(p), ptr(g), ptr(m), ptr(v), 1000, options, step);
+    }
+    EXPECT_TRUE(as_accurate(p - start, run_libtorch(torch::kFloat32) - start, f64(run_libtorch(torch::kFloat64)) - f64(start)));
+  }
+  const auto target = torch::randn({777}), source = torch::randn({777});
+  auto ours = target.clone();
+  cpu::soft_update(ptr(ours), ptr(source), 777, 0.01f);
+  // Each element is one multiply-add pair: within 2 ulps either way.
+  EXPECT_TRUE(within(ours, target * 0.99 + source * 0.01, 4 * kU * (f64(target).abs() + f64(source).abs() * 0.01)));
+}
+
+// ---- whole agents --------------------------------------------------------------
+
+std::vector<Batch> random_batches(int count, int n, int obs, int act) {
+  std::vector<Batch> out;
+  torch::manual_seed(99);
+  for (int i = 0; i < count; ++i)
+    out.push_back({torch::randn({n, obs}), torch::rand({n, act}) * 2 - 1, -torch::rand({n, 1}) * 10,
+                   torch::randn({n, obs}), (torch::rand({n, 1}) < 0.1).to(torch::kFloat32)});
+  return out;
+}
+
+torch::Tensor flat(const torch::nn::Module& m) {
+  std::vector<torch::Tensor> parts;
+  for (const auto& p : m.parameters()) parts.push_back(f64(p).reshape(-1));
+  return torch::cat(parts);
+}
+
+// Engine and reference trained side by side from the same start on the same batches.
+struct SideBySide {
+  std::vector<torch::Tensor> start, engine, reference;  // per network, flattened
+  std::vector<UpdateStats> engine_stats, reference_stats;  // per update
+};
+
+SideBySide train_side_by_side(Config c, int obs, int act, int updates, const Config* engine_config = nullptr) {
+  Config e = engine_config ? *engine_config : c;
+  e.engine = "auto";
+  c.engine = "reference";
+  torch::manual_seed(3);
+  DDPG engine(e, obs, act, torch::kCPU);
+  torch::manual_seed(3);
+  DDPG reference(c, obs, act, torch::kCPU);
+  EXPECT_TRUE(engine.uses_cpu_engine());
+  auto nets = [](const DDPG& a) {
+    return std::vector<torch::Tensor>{flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
+  };
+  SideBySide out;
+  out.start = nets(reference);
+  for (const auto& b : random_batches(updates, c.batch_size, obs, act)) {
+    engine.update(b);
+    reference.update(b);
+    out.engine_stats.push_back(engine.take_update_stats());
+    out.reference_stats.push_back(reference.take_update_stats());
+  }
+  out.engine = nets(engine);
+  out.reference = nets(reference);
+  return out;
+}
+
+const char* const kNetNames[] = {"actor", "critic", "actor target", "critic target"};
+
+// Whole agents diverge faster than rounding alone: where a pre-activation lies
+// within rounding of 0, a ReLU takes the other side in one agent, and Adam
+// turns the changed gradient of that unit into a full-sized step, most of all
+// for gradients near its eps; the two agents then drift apart (after 100
+// updates as far as with a 1% different learning rate). So whole agents are
+// compared over 10 updates and held to what training sees:
+// - each network within 0.25% of how far training moved it, plus the rounding
+//   of the in-place updates themselves (about 3 roundings of u |theta| per
+//   element per update in each agent: 6 N u |theta|, which is what the slowly
+//   moving targets need). Measured here: at most 0.053% (the paper preset's
+//   actor); a critic learning rate 1% off gives 1.0-4.3%, an actor learning
+//   rate 1% off 2.3-2.8% on the actors, tau 1% off 0.96% on the targets.
+// - every update's losses and mean Q within 1e-4 of 1 + |value| (batch means,
+//   which rounding moves by ~1e-6; seen: 8e-6).
+constexpr int kUpdates = 10;
+
+::testing::AssertionResult same_training(const SideBySide& r, std::size_t net) {
+  const double apart = (r.engine[net] - r.reference[net]).norm().item<double>();
+  const double moved = (r.reference[net] - r.start[net]).norm().item<double>();
+  const double budget = 2.5e-3 * moved + 6 * kUpdates * kU * r.reference[net].norm().item<double>();
+  if (apart <= budget) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << kNetNames[net] << ": engine and reference " << apart << " apart, budget "
+                                       << budget << " (" << apart / moved * 100 << "% of the " << moved
+                                       << " training moved it)";
+}
+
+void expect_same_training(const SideBySide& r) {
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(same_training(r, i));
+  for (std::size_t u = 0; u < r.engine_stats.size(); ++u) {
+    SCOPED_TRACE(testing::Message() << "update " << u);
+    const UpdateStats &e = r.engine_stats[u], &ref = r.reference_stats[u];
+    EXPECT_EQ(e.updates, 1);
+    EXPECT_NEAR(e.critic_loss, ref.critic_loss, 1e-4 * (1 + std::abs(ref.critic_loss)));
+    EXPECT_NEAR(e.actor_loss, ref.actor_loss, 1e-4 * (1 + std::abs(ref.actor_loss)));
+    EXPECT_NEAR(e.mean_q, ref.mean_q, 1e-4 * (1 + std::abs(ref.mean_q)));
+  }
+}
+
+TEST_F(CpuEngine, WholeAgentReportPresetTrainsLikeTheReference) {
+  expect_same_training(train_side_by_side(Config{}, 3, 1, kUpdates));
+}
+
+TEST_F(CpuEngine, WholeAgentPaperPresetTrainsLikeTheReference) {
+  // Action at the critic's second layer, masking, weight decay, 400-300 nets, two actions, batch 100.
+  Config c = paper_preset();
+  c.batch_size = 100;
+  expect_same_training(train_side_by_side(c, 3, 2, kUpdates));
+}
+
+// The whole-agent budget sees real differences: a learning rate or tau 1% off fails it.
+TEST_F(CpuEngine, WholeAgentBudgetCatchesARealDifference) {
+  const Config c;
+  Config critic_lr = c, actor_lr = c, tau = c;
+  critic_lr.critic_lr *= 1.01;
+  actor_lr.actor_lr *= 1.01;
+  tau.tau *= 1.01;
+  EXPECT_FALSE(same_training(train_side_by_side(c, 3, 1, kUpdates, &critic_lr), 1)) << "critic";
+  EXPECT_FALSE(same_training(train_side_by_side(c, 3, 1, kUpdates, &actor_lr), 0)) << "actor";
+  EXPECT_FALSE(same_training(train_side_by_side(c, 3, 1, kUpdates, &tau), 2)) << "actor target";
+}
+
+TEST_F(CpuEngine, ActingMatchesTheActorWithinTheBudget) {
+  torch::manual_seed(6);
+  Config c;
+  DDPG agent(c, 3, 1, torch::kCPU);
+  ASSERT_TRUE(agent.uses_cpu_engine());
+  torch::NoGradGuard no_grad;
+  for (int i = 0; i < 20; ++i) {
+    const auto obs = torch::randn({1, 3}) * 3;
+    float a = 0;
+    agent.act(ptr(obs), &a);
+    auto x = obs;
+    auto e = torch::zeros({1, 3}, torch::kFloat64);
+    for (const auto& l : agent.actor->layers().layers) {
+      auto y = at::addmm(l.linear->bias, x, l.linear->weight.t());
+      y = l.activation == Activation::kRelu ? y.relu() : y.tanh();
+      e = layer_budget(x, l.linear->weight, l.linear->bias, e, y, l.activation);
+      x = y;
+    }
+    EXPECT_TRUE(within(torch::tensor({{a}}), agent.actor->forward(obs), e));
+  }
+}
+
+TEST_F(CpuEngine, EachPathIsBitwiseDeterministic) {
+  for (const char* engine : {"auto", "reference"}) {
+    Config c;
+    c.engine = engine;
+    std::vector<torch::Tensor> finals;
+    for (int run = 0; run < 2; ++run) {
+      torch::manual_seed(5);
+      DDPG agent(c, 3, 1, torch::kCPU);
+      for (const auto& b : random_batches(5, c.batch_size, 3, 1)) agent.update(b);
+      finals.push_back(torch::cat({flat(*agent.actor), flat(*agent.critic), flat(*agent.critic_target)}));
+    }
+    EXPECT_TRUE(torch::equal(finals[0], finals[1])) << engine;
+  }
+}
+
+// A checkpoint from either path loads into either, and the engine trains the loaded state
+// (it reads the parameters' and Adam's new memory, not the old).
+TEST_F(CpuEngine, StateMovesBetweenPathsAndTheEngineTrainsWhatWasLoaded) {
+  Config c;
+  torch::manual_seed(8);
+  DDPG source(c, 3, 1, torch::kCPU);
+  const auto batches = random_batches(2, c.batch_size, 3, 1);
+  source.update(batches[0]);
+  torch::serialize::OutputArchive out;
+  source.save_state(out);
+  std::ostringstream bytes;
+  out.save_to(bytes);
+  const auto saved = flat(*source.critic);
+  std::map<std::string, torch::Tensor> after;
+  for (const char* engine : {"auto", "reference"}) {
+    SCOPED_TRACE(engine);
+    Config d = c;
+    d.engine = engine;
+    torch::manual_seed(9);
+    DDPG loaded(d, 3, 1, torch::kCPU);
+    std::istringstream in_bytes(bytes.str());
+    torch::serialize::InputArchive in;
+    in.load_from(in_bytes);
+    loaded.load_state(in);
+    EXPECT_TRUE(torch::equal(flat(*loaded.critic), saved));
+    EXPECT_EQ(adam_state(*loaded.critic_optimizer, loaded.critic->linear1->weight).step(), 1);
+    loaded.update(batches[1]);
+    after[engine] = flat(*loaded.critic);
+    EXPECT_FALSE(torch::equal(after[engine], saved)) << "the update did not move the loaded parameters";
+  }
+  // Both continued the same training: their second steps agree far better than a step's size.
+  EXPECT_LT((after["auto"] - after["reference"]).norm().item<double>(), 0.05 * (after["reference"] - saved).norm().item<double>());
+}
+
+}  // namespace
+}  // namespace ddpg
