@@ -55,13 +55,17 @@ add_library(ddpg_core SHARED
   src/exploration.cpp
   src/action_map.cpp
   src/ddpg.cpp
+  src/rollout.cpp
   src/trainer.cpp
   src/policy.cpp
   src/run_files.cpp
+  src/run_directory.cpp
+  src/process.cpp
   src/bench.cpp
   src/checkpoint.cpp
   src/statistics.cpp
   src/study.cpp
+  src/study_runner.cpp
   src/study_report.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC

@@ -155,9 +155,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         e.batch_size = batch;
         const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
         remove_tree(dir.string());
-        TrainOptions quiet;
-        quiet.log_every = 0;
-        const TrainResult r = train(e, dir.string(), quiet);
+        const TrainResult r = train(e, dir.string(), TrainOptions{});
         remove_tree(dir.string());
         rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
                         r.steps_per_second, "steps/s",

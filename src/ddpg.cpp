@@ -7,6 +7,7 @@
 
 #include "ddpg/cpu_engine.h"
 #include "ddpg/errors.h"
+#include "ddpg/run_files.h"
 
 namespace ddpg {
 namespace {
@@ -220,7 +221,9 @@ void DDPG::load_state(torch::serialize::InputArchive& archive) {
 void DDPG::save(const std::string& path) const {
   torch::serialize::OutputArchive archive;
   save_networks(archive);
-  archive.save_to(path);
+  std::ostringstream bytes;
+  archive.save_to(bytes);  // in memory first: the file is written whole or not at all
+  write_file_atomically(path, bytes.str());
 }
 
 void DDPG::load(const std::string& path) {

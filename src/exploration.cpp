@@ -4,9 +4,22 @@
 #include <cmath>
 #include <stdexcept>
 
+#include <torch/torch.h>
+
 #include "ddpg/config.h"
 
 namespace ddpg {
+
+void ExplorationNoise::save(torch::serialize::OutputArchive& archive) const {
+  archive.write("state", torch::tensor(state(), torch::kFloat64), /*is_buffer=*/true);
+}
+
+void ExplorationNoise::load(torch::serialize::InputArchive& archive) {
+  torch::Tensor t;
+  archive.read("state", t, /*is_buffer=*/true);
+  const auto s = t.to(torch::kCPU, torch::kFloat64).contiguous();
+  set_state(std::vector<double>(s.data_ptr<double>(), s.data_ptr<double>() + s.numel()));
+}
 
 OrnsteinUhlenbeckNoise::OrnsteinUhlenbeckNoise(std::size_t size, double theta, double sigma, double mu,
                                                double dt, bool reset_every_episode)

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -10,8 +11,14 @@
 #include "ddpg/build_info.h"
 #include "ddpg/config.h"
 #include "ddpg/errors.h"
+#include "ddpg/run_files.h"
 
 namespace ddpg {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PolicyMetadata, format_version, env_id, observation_size, action_size, action_low,
+                                   action_high, scale_actions, clip_actions, preset, config_toml, seed, training_steps,
+                                   training_episodes, final_test_return, torch_version, parameters_fnv1a64)
+
 namespace {
 
 std::string float_list(const std::vector<double>& v) {
@@ -74,65 +81,26 @@ def forward(self, obs):
 // FNV-1a 64 over the float32 bytes of the parameters, in order.
 template <typename Tensors>
 std::string parameters_checksum(const Tensors& tensors) {
-  std::uint64_t h = 0xcbf29ce484222325ULL;
+  Fnv1a64 h;
   for (const torch::Tensor& t : tensors) {
     const auto c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
-    const auto* p = static_cast<const unsigned char*>(c.data_ptr());
-    for (std::size_t i = 0; i < static_cast<std::size_t>(c.numel()) * sizeof(float); ++i) {
-      h ^= p[i];
-      h *= 0x100000001b3ULL;
-    }
+    h.add(c.data_ptr(), static_cast<std::size_t>(c.numel()) * sizeof(float));
   }
-  return fmt::format("{:016x}", h);
+  return h.hex();
 }
 
 }  // namespace
 
-std::string PolicyMetadata::to_json() const {
-  nlohmann::json j;
-  j["format_version"] = format_version;
-  j["env_id"] = env_id;
-  j["observation_size"] = observation_size;
-  j["action_size"] = action_size;
-  j["action_low"] = action_low;
-  j["action_high"] = action_high;
-  j["scale_actions"] = scale_actions;
-  j["clip_actions"] = clip_actions;
-  j["preset"] = preset;
-  j["config_toml"] = config_toml;
-  j["seed"] = seed;
-  j["training_steps"] = training_steps;
-  j["training_episodes"] = training_episodes;
-  j["final_test_return"] = final_test_return;
-  j["torch_version"] = torch_version;
-  j["parameters_fnv1a64"] = parameters_fnv1a64;
-  return j.dump(2);
-}
+std::string PolicyMetadata::to_json() const { return nlohmann::json(*this).dump(2); }
 
 PolicyMetadata PolicyMetadata::from_json(const std::string& text, const std::string& source) {
   try {
     const auto j = nlohmann::json::parse(text);
-    PolicyMetadata m;
-    m.format_version = j.at("format_version").get<int>();
-    if (m.format_version != kFormatVersion)
-      throw Error(fmt::format("{}: policy format version {} is not supported (this build reads {})", source,
-                              m.format_version, kFormatVersion));
-    m.env_id = j.at("env_id").get<std::string>();
-    m.observation_size = j.at("observation_size").get<std::int64_t>();
-    m.action_size = j.at("action_size").get<std::int64_t>();
-    m.action_low = j.at("action_low").get<std::vector<double>>();
-    m.action_high = j.at("action_high").get<std::vector<double>>();
-    m.scale_actions = j.at("scale_actions").get<bool>();
-    m.clip_actions = j.at("clip_actions").get<bool>();
-    m.preset = j.at("preset").get<std::string>();
-    m.config_toml = j.at("config_toml").get<std::string>();
-    m.seed = j.at("seed").get<std::uint64_t>();
-    m.training_steps = j.at("training_steps").get<std::int64_t>();
-    m.training_episodes = j.at("training_episodes").get<int>();
-    m.final_test_return = j.at("final_test_return").get<double>();
-    m.torch_version = j.at("torch_version").get<std::string>();
-    m.parameters_fnv1a64 = j.at("parameters_fnv1a64").get<std::string>();
-    return m;
+    const int version = j.at("format_version").get<int>();
+    if (version != kFormatVersion)
+      throw Error(fmt::format("{}: policy format version {} is not supported (this build reads {})", source, version,
+                              kFormatVersion));
+    return j.get<PolicyMetadata>();
   } catch (const nlohmann::json::exception& e) {
     throw Error(source + ": invalid policy metadata: " + e.what());
   }
@@ -158,7 +126,7 @@ PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::in
   return m;
 }
 
-void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {
+void export_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {
   auto cu = std::make_shared<torch::jit::CompilationUnit>();
   torch::jit::Module policy("__torch__.ddpg.Policy", cu, /*shouldMangle=*/true);
   policy.register_attribute("training", c10::BoolType::get(), false);
@@ -169,11 +137,13 @@ void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& 
   PolicyMetadata meta = metadata;
   meta.parameters_fnv1a64 = parameters_checksum(actor->parameters());
   torch::jit::ExtraFilesMap extra{{"metadata.json", meta.to_json()}};
+  std::ostringstream bytes;
   try {
-    policy.save(path, extra);
+    policy.save(bytes, extra);  // in memory first: the file is written whole or not at all
   } catch (const c10::Error& e) {
     throw Error("cannot write policy '" + path + "': " + e.what_without_backtrace());
   }
+  write_file_atomically(path, bytes.str());
 }
 
 Policy::Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device)

@@ -1,5 +1,7 @@
 #include "ddpg/render.h"
 
+#include "ddpg/process.h"
+
 #include <cairo.h>
 #include <gif_lib.h>
 #include <unistd.h>
@@ -155,11 +157,15 @@ std::string gif_error(int code) {
   return s ? s : "unknown giflib error";
 }
 
+// Encodes into memory; finish() writes the file whole (run_files.h), or not at all.
 class GifWriter final : public AnimationWriter {
  public:
   GifWriter(std::string path, double fps) : path_(std::move(path)), delay_cs_(std::max(1L, std::lround(100.0 / fps))) {
+    const auto parent = fs::path(path_).parent_path();
+    if (::access(parent.empty() ? "." : parent.c_str(), W_OK) != 0)
+      throw Error("cannot write '" + path_ + "': its directory is missing or not writable");
     int err = 0;
-    gif_ = EGifOpenFileName(path_.c_str(), false, &err);
+    gif_ = EGifOpen(&bytes_, append, &err);
     if (!gif_) throw Error("cannot write '" + path_ + "': " + gif_error(err));
   }
   ~GifWriter() override {
@@ -199,9 +205,14 @@ class GifWriter final : public AnimationWriter {
     const int rc = EGifCloseFile(gif_, &err);
     gif_ = nullptr;
     if (rc != GIF_OK) throw Error("cannot write '" + path_ + "': " + gif_error(err));
+    write_file_atomically(path_, bytes_);
   }
 
  private:
+  static int append(GifFileType* gif, const GifByteType* data, int size) {
+    static_cast<std::string*>(gif->UserData)->append(reinterpret_cast<const char*>(data), static_cast<std::size_t>(size));
+    return size;
+  }
   static const Palette& palette() {
     static const Palette p;
     return p;
@@ -209,6 +220,7 @@ class GifWriter final : public AnimationWriter {
   [[noreturn]] void fail() { throw Error("cannot write '" + path_ + "': " + gif_error(gif_->Error)); }
   std::string path_;
   long delay_cs_;
+  std::string bytes_;
   GifFileType* gif_ = nullptr;
   int width_ = 0, height_ = 0, frames_ = 0;
 };
@@ -255,10 +267,12 @@ class Mp4Writer final : public PngDirectoryWriter {
     remove_tree(dir_);
   }
   void finish() override {
-    const std::string cmd = fmt::format("ffmpeg -loglevel error -y -framerate {} -i '{}/frame-%05d.png' -pix_fmt yuv420p "
-                                        "-vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' '{}'",
-                                        fps_, dir_, path_);
-    if (std::system(cmd.c_str()) != 0) throw Error("ffmpeg failed to write '" + path_ + "'");
+    ChildProcess ffmpeg({"ffmpeg", "-loglevel", "error", "-y", "-framerate", fmt::format("{}", fps_), "-i",
+                         (fs::path(dir_) / "frame-%05d.png").string(), "-pix_fmt", "yuv420p", "-vf",
+                         "pad=ceil(iw/2)*2:ceil(ih/2)*2", path_},
+                        SpawnOptions{"", false, false, /*stdout_to_stderr=*/true});
+    const int code = ffmpeg.wait();
+    if (code != 0) throw Error(fmt::format("ffmpeg failed to write '{}' (exit {})", path_, code));
   }
 
  private:
@@ -320,7 +334,7 @@ Image draw_env(const Env& env, const std::vector<double>& action, const std::str
 std::unique_ptr<AnimationWriter> make_animation_writer(const std::string& path, double fps) {
   if (ends_with(path, ".gif")) return std::make_unique<GifWriter>(path, fps);
   if (ends_with(path, ".mp4")) {
-    if (std::system("command -v ffmpeg > /dev/null 2>&1") != 0)
+    if (find_on_path("ffmpeg").empty())
       throw Error("writing '" + path + "' needs the ffmpeg program (not found); use a .gif or a directory of PNGs");
     const auto parent = fs::path(path).parent_path();
     if (::access(parent.empty() ? "." : parent.c_str(), W_OK) != 0)

@@ -48,11 +48,31 @@ void ReplayBuffer::add(const float* state, const float* action, double reward,
   if (size_ < capacity_) ++size_;
 }
 
-void ReplayBuffer::restore(std::int64_t size, std::int64_t position) {
-  if (size < 0 || size > capacity_ || position < 0 || position >= capacity_ || (size < capacity_ && position != size))
+void ReplayBuffer::save(torch::serialize::OutputArchive& archive) const {
+  for (auto [name, t] : {std::pair{"states", &states}, std::pair{"actions", &actions}, std::pair{"rewards", &rewards},
+                         std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}})
+    archive.write(name, *t, /*is_buffer=*/true);
+  archive.write("size", c10::IValue(size_));
+  archive.write("position", c10::IValue(position_));
+}
+
+void ReplayBuffer::load(torch::serialize::InputArchive& archive) {
+  c10::IValue size, position;
+  archive.read("size", size);
+  archive.read("position", position);
+  const std::int64_t n = size.toInt(), p = position.toInt();
+  if (n < 0 || n > capacity_ || p < 0 || p >= capacity_ || (n < capacity_ && p != n))
     throw std::invalid_argument("replay buffer state out of range");
-  size_ = size;
-  position_ = position;
+  torch::NoGradGuard no_grad;
+  for (auto [name, t] : {std::pair{"states", &states}, std::pair{"actions", &actions}, std::pair{"rewards", &rewards},
+                         std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}}) {
+    torch::Tensor saved;
+    archive.read(name, saved, /*is_buffer=*/true);
+    if (saved.sizes() != t->sizes()) throw std::invalid_argument(std::string("replay tensor '") + name + "' has the wrong shape");
+    t->copy_(saved);
+  }
+  size_ = n;
+  position_ = p;
 }
 
 const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 
+#include "ddpg/envs/random.h"
 #include "ddpg/errors.h"
 
 namespace ddpg {
@@ -13,11 +13,12 @@ void require_values(const std::vector<double>& values, const char* what) {
   if (values.empty()) throw Error(std::string(what) + " of no values");
 }
 
-// One bootstrap resample of `values` into `out`.
-void resample(const std::vector<double>& values, std::mt19937_64& rng, std::vector<double>& out) {
-  std::uniform_int_distribution<std::size_t> pick(0, values.size() - 1);
+// One bootstrap resample of `values` into `out`, drawn with the project's own
+// Rng (the same numbers on every machine; std::uniform_int_distribution's are
+// implementation-defined).
+void resample(const std::vector<double>& values, Rng& rng, std::vector<double>& out) {
   out.resize(values.size());
-  for (double& v : out) v = values[pick(rng)];
+  for (double& v : out) v = values[rng.index(values.size())];
 }
 
 Interval percentile_interval(std::vector<double> statistics, double level) {
@@ -70,7 +71,7 @@ double interquartile_mean(std::vector<double> values) {
 Interval bootstrap_ci(const std::vector<double>& values, const Statistic& statistic, double level, int resamples,
                       std::uint64_t seed) {
   require_values(values, "bootstrap");
-  std::mt19937_64 rng(seed);
+  Rng rng(seed);
   std::vector<double> sample, results(static_cast<std::size_t>(resamples));
   for (double& r : results) {
     resample(values, rng, sample);
@@ -100,7 +101,7 @@ Interval probability_of_improvement_ci(const std::vector<double>& a, const std::
                                        int resamples, std::uint64_t seed) {
   require_values(a, "probability of improvement");
   require_values(b, "probability of improvement");
-  std::mt19937_64 rng(seed);
+  Rng rng(seed);
   std::vector<double> sa, sb, results(static_cast<std::size_t>(resamples));
   for (double& r : results) {
     resample(a, rng, sa);

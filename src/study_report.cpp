@@ -10,6 +10,7 @@
 
 #include "ddpg/errors.h"
 #include "ddpg/exploration.h"
+#include "ddpg/run_directory.h"
 #include "ddpg/run_files.h"
 #include "ddpg/statistics.h"
 #include "ddpg/study.h"
@@ -59,17 +60,12 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   const fs::path dir = out / run.dir;
   std::error_code ec;
   if (!fs::exists(dir / "summary.json", ec)) return r;
-  nlohmann::json summary;
-  try {
-    summary = nlohmann::json::parse(read_text_file((dir / "summary.json").string()));
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(fmt::format("{}: unreadable summary.json ({})", dir.string(), e.what()));
-  }
+  const RunSummary summary = read_run_summary(dir.string());
   r.finished = true;
-  r.final_return = summary.at("final_test_mean").get<double>();
-  r.total_steps = summary.at("total_steps").get<long long>();
-  r.wall_seconds = summary.at("wall_seconds").get<double>();
-  r.steps_per_second = summary.at("train_steps_per_second").get<double>();
+  r.final_return = summary.final_test_mean;
+  r.total_steps = summary.total_steps;
+  r.wall_seconds = summary.wall_seconds;
+  r.steps_per_second = summary.train_steps_per_second;
   r.first_success = first_success_episode(dir / "eval.csv", arm.success_threshold);
   return r;
 }
@@ -89,14 +85,13 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   for (const auto& run : study.runs)
     by_arm[static_cast<std::size_t>(run.arm)].push_back(read_run(run, study.arms[static_cast<std::size_t>(run.arm)], out));
 
-  CsvWriter runs_csv((out / "runs.csv").string(),
-                     {"arm", "env", "noise", "seed", "episodes", "finished", "final_test_return", "success",
-                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir"});
-  CsvWriter stats_csv((out / "stats.csv").string(),
-                      {"arm", "env", "noise", "episodes", "runs", "finished", "mean", "mean_ci_low", "mean_ci_high",
+  std::vector<std::vector<std::string>> runs_rows, stats_rows, cmp_rows;
+  const std::vector<std::string> runs_header = {"arm", "env", "noise", "seed", "episodes", "finished", "final_test_return", "success",
+                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir"};
+  const std::vector<std::string> stats_header = {"arm", "env", "noise", "episodes", "runs", "finished", "mean", "mean_ci_low", "mean_ci_high",
                        "iqm", "iqm_ci_low", "iqm_ci_high", "median", "min", "max", "threshold", "successes",
                        "success_rate", "success_ci_low", "success_ci_high", "episodes_to_threshold_median",
-                       "episodes_to_threshold_q25", "episodes_to_threshold_q75", "never_reached"});
+                       "episodes_to_threshold_q25", "episodes_to_threshold_q75", "never_reached"};
   nlohmann::json json;
   json["study"] = study.name;
   json["seeds"] = study.seeds;
@@ -128,7 +123,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                       {"final_test_return", r.finished ? nlohmann::json(r.final_return) : nlohmann::json(nullptr)},
                       {"first_episode_at_threshold", r.finished ? episodes_json(r.first_success) : nullptr}});
       const bool success = r.finished && r.final_return >= arm.success_threshold;
-      runs_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(r.run->seed),
+      runs_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(r.run->seed),
                     std::to_string(arm.config.episodes), r.finished ? "1" : "0",
                     r.finished ? format_number(r.final_return) : "", r.finished ? (success ? "1" : "0") : "",
                     r.finished && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
@@ -158,7 +153,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
     const std::size_t n = finals[a].size();
     if (n == 0) {
       md += fmt::format("| {} | {} | 0 of {} finished | | | | | | |\n", arm.name, arm.config.episodes, by_arm[a].size());
-      stats_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
+      stats_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
                      std::to_string(by_arm[a].size()), "0", "", "", "", "", "", "", "", "", "",
                      format_number(arm.success_threshold), "", "", "", "", "", "", "", ""});
       json["arms"].push_back(j);
@@ -185,7 +180,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
     j["episodes_to_threshold"] = {{"median", episodes_json(e50)}, {"q25", episodes_json(e25)},
                                   {"q75", episodes_json(e75)}, {"never", never}};
     json["arms"].push_back(j);
-    stats_csv.row({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
+    stats_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
                    std::to_string(by_arm[a].size()), std::to_string(n), format_number(s.mean),
                    format_number(mean_ci.low), format_number(mean_ci.high), format_number(iqm),
                    format_number(iqm_ci.low), format_number(iqm_ci.high), format_number(med), format_number(s.min),
@@ -203,8 +198,8 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
 
   // Pairs of arms on one env that differ in one config key (the episode
   // budget aside: the report trained MountainCar Gauss for 100 episodes).
-  CsvWriter cmp_csv((out / "comparisons.csv").string(),
-                    {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b", "ci_low", "ci_high", "runs_a", "runs_b"});
+  const std::vector<std::string> cmp_header = {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b",
+                                               "ci_low", "ci_high", "runs_a", "runs_b"};
   std::string cmp_md;
   json["comparisons"] = nlohmann::json::array();
   for (std::size_t a = 0; a < study.arms.size(); ++a)
@@ -218,7 +213,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
       const Interval ci = probability_of_improvement_ci(finals[a], finals[b], 0.95, kResamples, kBootstrapSeed);
       const std::string& A = study.arms[a].name;
       const std::string& B = study.arms[b].name;
-      cmp_csv.row({study.arms[a].config.env, A, B, keys[0], format_number(p), format_number(ci.low),
+      cmp_rows.push_back({study.arms[a].config.env, A, B, keys[0], format_number(p), format_number(ci.low),
                    format_number(ci.high), std::to_string(finals[a].size()), std::to_string(finals[b].size())});
       json["comparisons"].push_back({{"env", study.arms[a].config.env}, {"arm_a", A}, {"arm_b", B},
                                      {"differs_in", keys[0]}, {"p_a_beats_b", p}, {"ci", {ci.low, ci.high}}});
@@ -230,8 +225,11 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
           "counting half, with a 95% bootstrap interval (seeds resampled within each arm):\n\n"
           "| env | arm A | arm B | differs in | P(A beats B) [95% CI] |\n| --- | --- | --- | --- | --- |\n" +
           cmp_md;
-  write_text_file((out / "stats.json").string(), json.dump(2) + "\n");
-  write_text_file((out / "stats.md").string(), md);
+  write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows));
+  write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows));
+  write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows));
+  write_file_atomically((out / "stats.json").string(), json.dump(2) + "\n");
+  write_file_atomically((out / "stats.md").string(), md);
   return md;
 }
 

@@ -129,6 +129,20 @@ class Resume(unittest.TestCase):
         self.assertIn("truncated or corrupt", r.stderr)
         self.assertIn("no valid checkpoint", r.stderr)
 
+    def test_a_checkpoint_of_another_format_version_is_refused_naming_both(self):
+        run = harness.tmp("old-format")
+        harness.ddpg("train", *RUN, "--set", "episodes=2", "--out", run, check=True)
+        ckpt = os.path.join(run, "checkpoints")
+        for name in os.listdir(ckpt):
+            if name.endswith(".json"):
+                path = os.path.join(ckpt, name)
+                text = open(path).read()
+                open(path, "w").write(text.replace('"format_version": 3', '"format_version": 2'))
+        r = harness.ddpg("train", "--resume", run, "--set", "episodes=3")
+        self.assertEqual(r.returncode, 1)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+        self.assertRegex(r.stderr, r"is in checkpoint format 2, and this ddpg reads format 3")
+
     def test_non_finite_numbers_stop_the_run(self):
         run = harness.tmp("nan")
         r = harness.ddpg("train", "--set", "critic_lr=1e30", "--set", "episodes=3", "--out", run)

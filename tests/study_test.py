@@ -24,6 +24,8 @@ test_episodes = 1
 [[grid]]
 env = ["Pendulum-v1", "MountainCarContinuous-v0"]
 noise = ["ou", "gauss"]
+[success_threshold]
+"Pendulum-v1" = -200
 """
 
 # Long enough to be interrupted after its first checkpoint.
@@ -39,6 +41,8 @@ test_every = 4
 test_episodes = 2
 [[grid]]
 noise = ["ou", "gauss"]
+[success_threshold]
+"Pendulum-v1" = -200
 """
 
 ARMS = ["Pendulum-v1_ou", "Pendulum-v1_gauss", "MountainCarContinuous-v0_ou", "MountainCarContinuous-v0_gauss"]
@@ -185,19 +189,25 @@ class Interrupt(unittest.TestCase):
                                      f"{arm} seed {seed} {name}")
 
 
+# Pendulum-v1 has no reward_threshold of its own: a study names what counts as solved.
+SOLVED = "[success_threshold]\n'Pendulum-v1' = -200\n"
+
+
 class BadStudyFiles(unittest.TestCase):
     CASES = [
-        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\nbogus = 1\n", "unknown key 'bogus'"),
-        ("seeds = [1, 1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "lists 1 twice"),
-        ("seeds = []\n[[grid]]\nenv = 'Pendulum-v1'\n", "'seeds' must be a non-empty list"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\nbogus = 1\n" + SOLVED, "unknown key 'bogus'"),
+        ("seeds = [1, 1]\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "lists 1 twice"),
+        ("seeds = []\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "'seeds' must be a non-empty list"),
         ("seeds = [1]\n", "at least one [[grid]]"),
-        ("seeds = [1]\n[[grid]]\nenv = ['Pendulum-v1', 'Foo-v0']\n", "Foo-v0"),
-        ("seeds = [1]\n[[grid]]\ngama = [0.9, 0.99]\n", "gama"),
+        ("seeds = [1]\n[[grid]]\nenv = ['Pendulum-v1', 'Foo-v0']\n" + SOLVED, "Foo-v0"),
+        ("seeds = [1]\n[[grid]]\ngama = [0.9, 0.99]\n" + SOLVED, "gama"),
         ("seeds = [1]\n[[grid]]\nseed = [1, 2]\n", "'seed' cannot be a grid key"),
-        ("seeds = [1]\n[[grid]]\nnoise = ['ou', 'ou']\n", "appears twice"),
+        ("seeds = [1]\n[[grid]]\nnoise = ['ou', 'ou']\n" + SOLVED, "appears twice"),
         ("seeds = [1\n", "line"),
-        ("seeds = [1]\n[set]\ntest_episodes = 0\n[[grid]]\nenv = 'Pendulum-v1'\n", "'test_episodes' must be at least 1"),
-        ("name = 'bad'\nextra = 2\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "unknown key 'extra'"),
+        ("seeds = [1]\n[set]\ntest_episodes = 0\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "'test_episodes' must be at least 1"),
+        ("name = 'bad'\nextra = 2\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "unknown key 'extra'"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "Pendulum-v1 has no reward threshold"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[success_threshold]\n'Pendulum-v2' = 1\n", "unknown environment 'Pendulum-v2'"),
     ]
 
     def test_each_bad_file_gives_one_line_and_exit_2(self):

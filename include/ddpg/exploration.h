@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <torch/serialize/archive.h>
+
 #include "ddpg/envs/random.h"
 
 namespace ddpg {
@@ -19,9 +21,12 @@ class ExplorationNoise {
   virtual void on_episode_start() {}
   // Writes the next noise sample for each action dimension.
   virtual void sample(Rng& rng, double* out) = 0;
-  // Internal state (for checkpoints): empty for memoryless noise.
+  // Internal state: empty for memoryless noise.
   virtual std::vector<double> state() const { return {}; }
   virtual void set_state(const std::vector<double>&) {}
+  // The state as a checkpoint part.
+  void save(torch::serialize::OutputArchive& archive) const;
+  void load(torch::serialize::InputArchive& archive);
 };
 
 // Ornstein-Uhlenbeck process, Euler-Maruyama with step dt:

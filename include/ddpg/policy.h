@@ -47,7 +47,7 @@ PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::in
                                int training_episodes, double final_test_return);
 
 // Writes the actor as TorchScript, with metadata.json as an extra file.
-void export_actor(Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata,
+void export_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata,
                   const std::string& path);
 
 class Policy {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <vector>
 
+#include <torch/serialize/archive.h>
 #include <torch/types.h>
 
 #include "ddpg/envs/random.h"
@@ -37,8 +38,9 @@ class ReplayBuffer {
   std::int64_t size() const { return size_; }
   std::int64_t capacity() const { return capacity_; }
   std::int64_t position() const { return position_; }  // next slot to write
-  // After the storage tensors were filled from a checkpoint.
-  void restore(std::int64_t size, std::int64_t position);
+  // Everything stored, with where the ring stands, as a checkpoint part.
+  void save(torch::serialize::OutputArchive& archive) const;
+  void load(torch::serialize::InputArchive& archive);
 
   // Storage, [capacity, dim] each; rows [0, size()) are valid.
   torch::Tensor states, actions, rewards, next_states, terminals;

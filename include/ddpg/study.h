@@ -16,6 +16,8 @@
 //   env = "MountainCarContinuous-v0"
 //   noise = "gauss"
 //   episodes = 100              # grid keys override [set]
+//   [success_threshold]         # final test return that counts as solved, per env;
+//   "Pendulum-v1" = -200        # default: the env's reward_threshold (ddpg env list)
 //
 // The output directory holds study.toml (a copy of the file), runs/<arm>/seed<N>/
 // (run directories), logs/, and after the runs: runs.csv, stats.csv,
@@ -33,7 +35,7 @@ struct StudyArm {
   std::string name;  // "Pendulum-v1_ou", "Pendulum-v1_ou_scale_actions-true"
   Config config;     // seed: the first of the study's seeds
   std::vector<std::pair<std::string, std::string>> axes;  // the grid's key = value pairs
-  double success_threshold = 0;                             // success_threshold(env)
+  double success_threshold = 0;  // the study file's, else the env's reward_threshold
 };
 
 struct StudyRun {
@@ -51,10 +53,6 @@ struct Study {
   std::vector<StudyRun> runs;
 };
 
-// The report's success thresholds (reference-setup.md sec. 4): Pendulum-v1
-// final test return >= -200, MountainCarContinuous-v0 >= 90.
-double success_threshold(const std::string& env);
-
 // Parses and expands a study file; every run's config is validated. Errors
 // are UsageErrors naming the file and the key.
 Study parse_study(const std::string& text, const std::string& source);
@@ -66,6 +64,7 @@ struct StudyOptions {
   std::string program;  // the ddpg executable to run `train` with
   bool interactive = false;
   const std::atomic<int>* stop_signal = nullptr;
+  int wake_fd = -1;  // readable when stop_signal was set (so that waiting wakes at once)
 };
 
 struct StudyProgress {

@@ -1,6 +1,6 @@
 #pragma once
 // `ddpg train`: Algorithm 1's outer loop, with the report's warm-up phase and
-// decaying noise weight, writing a run directory:
+// decaying noise weight, writing a run directory (run_directory.h):
 //   config.toml   the effective config
 //   episodes.csv  one row per training episode
 //   eval.csv      noise-free test episodes on a separate env instance
@@ -11,15 +11,12 @@
 #include <atomic>
 #include <functional>
 #include <string>
-#include <vector>
 
 #include "ddpg/config.h"
+#include "ddpg/rollout.h"
+#include "ddpg/run_directory.h"
 
 namespace ddpg {
-
-class DDPG;
-class Env;
-class ActionMap;
 
 struct TrainResult {
   std::string run_dir;
@@ -33,17 +30,19 @@ struct TrainResult {
   bool already_complete = false;  // resume found nothing left to do
 };
 
+// What the command layer watches while a run trains; each may be left empty.
+struct TrainObserver {
+  // After each training episode, its row of episodes.csv (a progress line).
+  std::function<void(const EpisodeRecord&)> on_episode;
+  // Before each noise-free test episode: something to watch its steps (a GIF of it), or nothing.
+  std::function<StepObserver(int after_episode, int test_episode)> watch_test_episode;
+};
+
 struct TrainOptions {
-  // Live progress: "\r" line on a terminal, else a plain line every
-  // `log_every` episodes (0 silences it).
-  bool interactive = false;
-  int log_every = 10;
   // Set (by a signal handler) to a signal number: finish the current step,
   // write a checkpoint, close the files and return.
   const std::atomic<int>* stop_signal = nullptr;
-  // Every K training episodes (and at the end) draw the first test episode
-  // into RUN/renders/episode-<k>.gif (needs a build with rendering).
-  int render_every = 0;
+  TrainObserver observer;
 };
 
 // A new run into an empty or missing directory.
@@ -55,22 +54,5 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
 // bit the run that was never interrupted.
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options);
 Config load_run_config(const std::string& run_dir);
-
-struct EpisodeResult {
-  double total_reward = 0;
-  int length = 0;
-  bool reached_terminal = false;
-};
-
-// One noise-free episode of the agent's policy from env.reset(seed).
-// on_step, if given, sees the env after reset (t = 0, no action) and after
-// every step, with the action sent and the return so far.
-using StepObserver = std::function<void(const Env& env, const std::vector<double>& action, int t, double total)>;
-EpisodeResult run_test_episode(DDPG& agent, const ActionMap& actions, Env& env, std::uint64_t seed,
-                               const StepObserver& on_step = nullptr);
-
-// The seed of noise-free test episode i of a run with this seed. Every
-// evaluation point uses the same starts, so the test curve compares like with like.
-std::uint64_t test_episode_seed(std::uint64_t run_seed, int i);
 
 }  // namespace ddpg

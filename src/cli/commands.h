@@ -25,6 +25,8 @@ std::vector<Command> add_study_commands(CLI::App& app);
 // SIGINT/SIGTERM: the first sets the returned flag (checkpoint and stop
 // cleanly); a second one exits at once.
 const std::atomic<int>* install_stop_handlers();
+// Readable once that flag is set: a wait on child processes wakes at once (process.h).
+int stop_wake_fd();
 
 // Strict number parsing for user input: the whole text, finite.
 double parse_finite(const std::string& text, const std::string& what);

@@ -59,11 +59,7 @@ int main(int argc, char** argv) {
   }
   try {
     app.parse(argc, argv);
-  } catch (const CLI::Success& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
+  } catch (const CLI::Success& e) {  // also --help (CallForHelp and CallForAllHelp are Successes)
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     std::cerr << "ddpg: " << first_line(e.what()) << " (see ddpg --help)\n";

@@ -17,6 +17,9 @@
 #include "ddpg/policy.h"
 #include "ddpg/run_files.h"
 #include "ddpg/statistics.h"
+#include "ddpg/rollout.h"
+#include "ddpg/run_directory.h"
+#include "ddpg/seeding.h"
 #include "ddpg/trainer.h"
 
 namespace ddpg::cli {
@@ -44,23 +47,20 @@ int run_eval(const EvalArgs& args) {
   std::cout << fmt::format("policy {} ({} preset, trained {} episodes / {} steps, seed {})\nenv {}, {} noise-free episodes, seed {}\n",
                            args.policy, meta.preset, meta.training_episodes, meta.training_steps, meta.seed, id,
                            args.episodes, seed);
+  // The policy file's forward(), as a C++ controller would call it.
+  std::vector<float> observation(env->observation_size());
+  const ActionFn act = [&](const float* s, double* env_action) {
+    observation.assign(s, s + observation.size());
+    const std::vector<double> a = policy.act(observation);
+    std::copy(a.begin(), a.end(), env_action);
+  };
   std::vector<double> returns;
   for (int i = 0; i < args.episodes; ++i) {
-    std::vector<float> obs = env->reset(test_episode_seed(seed, i));
-    double total = 0;
-    int length = 0;
-    bool terminated = false;
-    for (;;) {
-      const auto t = env->step(policy.act(obs));
-      total += t.reward;
-      ++length;
-      obs = t.observation;
-      terminated = terminated || t.terminated;
-      if (t.terminated || t.truncated) break;
-    }
-    returns.push_back(total);
-    std::cout << fmt::format("episode {:3d}  return {:10.4f}  length {}\n", i, total, length);
-    if (csv) csv->row({std::to_string(i), format_number(total), std::to_string(length), terminated ? "1" : "0"});
+    const EpisodeResult e = rollout(*env, test_episode_seed(seed, i), act);
+    returns.push_back(e.total_reward);
+    std::cout << fmt::format("episode {:3d}  return {:10.4f}  length {}\n", i, e.total_reward, e.length);
+    if (csv)
+      csv->row({std::to_string(i), format_number(e.total_reward), std::to_string(e.length), e.reached_terminal ? "1" : "0"});
   }
   if (!returns.empty()) {
     const Summary s = summarize(returns);
@@ -83,16 +83,15 @@ int run_export(const ExportArgs& args) {
   DDPG agent(config, static_cast<std::int64_t>(env->observation_size()), static_cast<std::int64_t>(env->action_size()),
              torch::kCPU);
   agent.load((dir / "agent.pt").string());
+  // A run stopped before its end has no summary yet: the policy says 0 steps, as it was exported mid-run.
   std::int64_t steps = 0;
   int episodes = 0;
   double final_return = 0;
   if (fs::exists(dir / "summary.json")) {
-    const auto s = nlohmann::json::parse(read_text_file((dir / "summary.json").string()), nullptr, false);
-    if (!s.is_discarded()) {
-      steps = s.value("total_steps", 0LL);
-      episodes = s.value("episodes", 0);
-      final_return = s.value("final_test_mean", 0.0);
-    }
+    const RunSummary s = read_run_summary(args.run);
+    steps = s.total_steps;
+    episodes = s.episodes;
+    final_return = s.final_test_mean;
   }
   const PolicyMetadata meta = policy_metadata(config, env->spec(), steps, episodes, final_return);
   const std::string out = args.out.empty() ? (dir / "actor.pt").string() : args.out;

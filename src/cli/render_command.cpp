@@ -7,7 +7,8 @@
 #include "ddpg/envs/registry.h"
 #include "ddpg/errors.h"
 #include "ddpg/policy.h"
-#include "ddpg/trainer.h"
+#include "ddpg/rollout.h"
+#include "ddpg/seeding.h"
 #ifdef DDPG_HAVE_RENDER
 #include "ddpg/render.h"
 #endif
@@ -37,40 +38,30 @@ int run_render(const RenderArgs& args) {
   const std::uint64_t seed = args.seed >= 0 ? static_cast<std::uint64_t>(args.seed) : policy ? policy->metadata().seed : 0;
   auto writer = make_animation_writer(args.out, args.fps / args.every);
   Rng action_rng(derive_seed(seed, 99));
-  int frames = 0;
-  for (int episode = 0; episode < args.episodes; ++episode) {
-    std::vector<float> obs = env->reset(test_episode_seed(seed, episode));  // eval's starts
-    if (!args.state.empty()) {
-      env->set_state(parse_finite_list(args.state, "--state"));
-      obs.assign(env->observation_size(), 0.0f);
-      env->observe(obs.data());
+  std::vector<float> observation(env->observation_size());
+  const ActionFn act = [&](const float* s, double* env_action) {
+    if (policy) {
+      observation.assign(s, s + observation.size());
+      const std::vector<double> a = policy->act(observation);
+      std::copy(a.begin(), a.end(), env_action);
+    } else {
+      for (std::size_t i = 0; i < env->action_size(); ++i)
+        env_action[i] = action_rng.uniform(env->spec().action_space.low[i], env->spec().action_space.high[i]);
     }
-    double total = 0;
-    std::vector<double> action;
-    auto draw = [&](int t) {
-      const std::string a = action.empty() ? std::string("-") : fmt::format("{:+.2f}", action[0]);
-      writer->add(draw_env(*env, action, fmt::format("{}  ep {}  t {}  a {}  R {:.1f}", id, episode, t, a, total),
-                           args.width, args.height));
-      ++frames;
-    };
-    for (int t = 0;; ++t) {
-      if (t % args.every == 0) draw(t);
-      if (policy) {
-        action = policy->act(obs);
-      } else {
-        action.resize(env->action_size());
-        for (std::size_t i = 0; i < action.size(); ++i)
-          action[i] = action_rng.uniform(env->spec().action_space.low[i], env->spec().action_space.high[i]);
-      }
-      const auto step = env->step(action);
-      obs = step.observation;
-      total += step.reward;
-      if (step.terminated || step.truncated) {
-        draw(t + 1);  // the final state, always
-        std::cout << fmt::format("episode {}: return {:.2f}, {} steps\n", episode, total, t + 1);
-        break;
-      }
-    }
+  };
+  RolloutOptions options;
+  if (!args.state.empty()) options.start_state = parse_finite_list(args.state, "--state");
+  int frames = 0, episode = 0;
+  options.on_step = [&](const Env& e, const std::vector<double>& action, int t, double total, bool over) {
+    if (t % args.every != 0 && !over) return;  // the final state is always drawn
+    const std::string a = action.empty() ? std::string("-") : fmt::format("{:+.2f}", action[0]);
+    writer->add(draw_env(e, action, fmt::format("{}  ep {}  t {}  a {}  R {:.1f}", id, episode, t, a, total), args.width,
+                         args.height));
+    ++frames;
+  };
+  for (; episode < args.episodes; ++episode) {
+    const EpisodeResult r = rollout(*env, test_episode_seed(seed, episode), act, options);  // eval's starts
+    std::cout << fmt::format("episode {}: return {:.2f}, {} steps\n", episode, r.total_reward, r.length);
   }
   writer->finish();
   std::cout << fmt::format("wrote {} ({} frames, {}x{})\n", args.out, frames, args.width, args.height);

@@ -1,5 +1,4 @@
 // ddpg study: a grid of training runs in parallel, then statistics and figures.
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -11,6 +10,7 @@
 
 #include "commands.h"
 #include "ddpg/errors.h"
+#include "ddpg/process.h"
 #include "ddpg/study.h"
 
 namespace ddpg::cli {
@@ -52,17 +52,16 @@ bool make_figures(const std::string& out) {
   }
   const char* env_python = std::getenv("DDPG_PYTHON");
   const std::string python = env_python && *env_python ? env_python : DDPG_DEFAULT_PYTHON;
-  const pid_t pid = fork();
-  if (pid < 0) throw Error("cannot start the figure script");
-  if (pid == 0) {
-    execlp(python.c_str(), python.c_str(), script.c_str(), out.c_str(), static_cast<char*>(nullptr));
-    std::perror("ddpg: cannot run python for the figures");
-    _exit(127);
+  int code = 0;
+  try {
+    ChildProcess figures({python, script, out});
+    code = figures.wait();
+  } catch (const Error& e) {
+    std::cerr << "ddpg: warning: cannot run the figure script: " << e.what() << "\n";
+    return false;
   }
-  int status = 0;
-  waitpid(pid, &status, 0);
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    std::cerr << fmt::format("ddpg: warning: the figure script failed ({} {} {})\n", python, script, out);
+  if (code != 0) {
+    std::cerr << fmt::format("ddpg: warning: the figure script failed (exit {}: {} {} {})\n", code, python, script, out);
     return false;
   }
   return true;
@@ -93,6 +92,7 @@ int run_study_command(const StudyArgs& args) {
   options.program = self_executable();
   options.interactive = isatty(STDOUT_FILENO);
   options.stop_signal = install_stop_handlers();
+  options.wake_fd = stop_wake_fd();
   const StudyProgress p = run_study(study, options);
   if (p.stopped_by_signal) {
     std::cout << fmt::format("stopped by signal {}; every run checkpointed. Continue with the same command.\n",

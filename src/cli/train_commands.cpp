@@ -1,10 +1,16 @@
 // ddpg train: one training run into a run directory.
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <csignal>
 #include <ctime>
+#include <filesystem>
 #include <iostream>
+#include <functional>
+#include <memory>
+#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -18,6 +24,9 @@
 #include "ddpg/errors.h"
 #include "ddpg/run_files.h"
 #include "ddpg/trainer.h"
+#ifdef DDPG_HAVE_RENDER
+#include "ddpg/render.h"
+#endif
 
 namespace ddpg::cli {
 namespace {
@@ -25,9 +34,65 @@ namespace {
 std::atomic<int> stop_signal{0};
 static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs a lock-free atomic");
 
+int wake_pipe[2] = {-1, -1};
+
 extern "C" void on_stop_signal(int sig) {
   if (stop_signal.load() != 0) _exit(128 + sig);
   stop_signal.store(sig);
+  const char byte = 1;
+  if (wake_pipe[1] >= 0) (void)!::write(wake_pipe[1], &byte, 1);
+}
+
+// The live progress line: "\r" on a terminal after every episode, else a
+// plain line every `every` episodes and at the end.
+class ProgressLine {
+ public:
+  ProgressLine(int episodes, bool interactive) : episodes_(episodes), interactive_(interactive) {}
+  void operator()(const EpisodeRecord& r) {
+    if (!first_) first_ = r;  // where this session began
+    const bool last = r.episode + 1 == episodes_;
+    if (!interactive_ && (r.episode + 1) % 10 != 0 && !last) return;
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0_).count();
+    const auto steps = r.total_steps - (first_->total_steps - first_->length);
+    const double rate = static_cast<double>(steps) / std::max(elapsed, 1e-9);
+    const int done = r.episode + 1 - first_->episode;
+    const double eta = elapsed / std::max(done, 1) * (episodes_ - r.episode - 1);
+    const std::string line = fmt::format("episode {}/{}  return {:9.2f}  eps {:.3f}  {:6.0f} steps/s  ETA {}",
+                                         r.episode + 1, episodes_, r.episode_return, r.eps, rate, duration_text(eta));
+    if (interactive_) std::cout << '\r' << line << "\033[K" << (last ? "\n" : "") << std::flush;
+    else std::cout << line << std::endl;
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  int episodes_;
+  bool interactive_;
+  Clock::time_point t0_ = Clock::now();
+  std::optional<EpisodeRecord> first_;
+};
+
+// --render-every K: the first test episode after every K-th training episode
+// (and the last) as RUN/renders/episode-<k>.gif.
+std::function<StepObserver(int, int)> test_episode_gifs(const Config& config, const std::string& run_dir, int every) {
+#ifndef DDPG_HAVE_RENDER
+  (void)config, (void)run_dir, (void)every;
+  throw UsageError("--render-every: this ddpg was built without rendering (Cairo, giflib)");
+#else
+  return [=](int after_episode, int test_episode) -> StepObserver {
+    const bool last = after_episode + 1 == config.episodes;
+    if (test_episode != 0 || ((after_episode + 1) % every != 0 && !last)) return nullptr;
+    const auto dir = std::filesystem::path(run_dir) / "renders";
+    std::filesystem::create_directories(dir);
+    std::shared_ptr<AnimationWriter> gif =
+        make_animation_writer((dir / fmt::format("episode-{:05d}.gif", after_episode + 1)).string(), 30);
+    const std::string env = config.env;
+    return [gif, env, after_episode](const Env& e, const std::vector<double>& a, int t, double total, bool over) {
+      gif->add(draw_env(e, a, fmt::format("{}  after episode {}  t {}  R {:.1f}", env, after_episode + 1, t, total), 250,
+                        250));
+      if (over) gif->finish();
+    };
+  };
+#endif
 }
 
 struct TrainArgs {
@@ -85,12 +150,11 @@ int run_train(const TrainArgs& args) {
     return 0;
   }
 
+  const std::string run_dir =
+      !args.resume_dir.empty() ? args.resume_dir : args.out.empty() ? default_run_dir(config) : args.out;
   TrainOptions options;
-  options.interactive = isatty(STDOUT_FILENO);
-  options.render_every = args.render_every;
-#ifndef DDPG_HAVE_RENDER
-  if (args.render_every > 0) throw UsageError("--render-every: this ddpg was built without rendering (Cairo, giflib)");
-#endif
+  options.observer.on_episode = ProgressLine(config.episodes, isatty(STDOUT_FILENO));
+  if (args.render_every > 0) options.observer.watch_test_episode = test_episode_gifs(config, run_dir, args.render_every);
   options.stop_signal = install_stop_handlers();
   TrainResult r;
   if (!args.resume_dir.empty()) {
@@ -101,7 +165,6 @@ int run_train(const TrainArgs& args) {
       return 0;
     }
   } else {
-    const std::string run_dir = args.out.empty() ? default_run_dir(config) : args.out;
     std::cout << fmt::format("ddpg train: {} / {} noise / seed {} / {} episodes (+{} warm-up) on {} -> {}\n",
                              config.env, config.noise, config.seed, config.episodes, config.warmup_episodes,
                              config.device, run_dir)
@@ -166,7 +229,10 @@ int run_bench(const BenchArgs& args) {
 
 }  // namespace
 
+int stop_wake_fd() { return wake_pipe[0]; }
+
 const std::atomic<int>* install_stop_handlers() {
+  if (wake_pipe[0] < 0 && ::pipe2(wake_pipe, O_CLOEXEC | O_NONBLOCK) != 0) wake_pipe[0] = wake_pipe[1] = -1;
   struct sigaction action {};
   action.sa_handler = on_stop_signal;
   sigemptyset(&action.sa_mask);
