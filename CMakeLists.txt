@@ -55,8 +55,11 @@ add_library(ddpg_core SHARED
   src/exploration.cpp
   src/action_map.cpp
   src/ddpg.cpp
+  src/batched_ddpg.cpp
+  src/cuda_graph.cpp
   src/rollout.cpp
   src/trainer.cpp
+  src/group_file.cpp
   src/policy.cpp
   src/run_files.cpp
   src/run_directory.cpp
@@ -82,6 +85,9 @@ set_target_properties(ddpg_core PROPERTIES OUTPUT_NAME ddpg EXPORT_NAME ddpg
   POSITION_INDEPENDENT_CODE ON)
 if(DDPG_USE_PCH)
   target_precompile_headers(ddpg_core PRIVATE <torch/torch.h>)
+endif()
+if(DDPG_TORCH_CUDA)
+  target_compile_definitions(ddpg_core PRIVATE DDPG_HAVE_CUDA=1)  # CUDA graphs (cuda_graph.cpp)
 endif()
 # The engine's loops: `#pragma omp simd` reductions, and no errno so that
 # sqrt vectorizes; its own flags cannot share the precompiled header.

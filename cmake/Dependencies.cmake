@@ -101,8 +101,13 @@ ddpg_header_dep(ddpg_dep_json nlohmann_json nlohmann_json::nlohmann_json nlohman
 # one the build has no engine and every update takes the reference path.
 add_library(ddpg_dep_blas INTERFACE)
 set(DDPG_HAVE_BLAS OFF)
-find_package(OpenBLAS CONFIG QUIET HINTS ${DDPG_DEPS_DIR}/openblas)
-if(OpenBLAS_FOUND AND OpenBLAS_LIBRARIES AND EXISTS "${OpenBLAS_INCLUDE_DIRS}/cblas.h")
+if(EXISTS "${DDPG_DEPS_DIR}/openblas/lib/libopenblas.so.0")  # staged and unpacked
+  find_package(OpenBLAS CONFIG QUIET PATHS ${DDPG_DEPS_DIR}/openblas NO_DEFAULT_PATH)
+else()
+  find_package(OpenBLAS CONFIG QUIET)
+endif()
+list(GET OpenBLAS_LIBRARIES 0 _openblas_lib)
+if(OpenBLAS_FOUND AND EXISTS "${_openblas_lib}" AND EXISTS "${OpenBLAS_INCLUDE_DIRS}/cblas.h")
   set(DDPG_HAVE_BLAS ON)
   target_include_directories(ddpg_dep_blas SYSTEM INTERFACE ${OpenBLAS_INCLUDE_DIRS})
   target_link_libraries(ddpg_dep_blas INTERFACE ${OpenBLAS_LIBRARIES})

@@ -1,10 +1,33 @@
 #!/usr/bin/env bash
-# Copies the header-only dependencies and GoogleTest's sources from this Debian
-# machine into .deps/ (git-ignored), for building on a machine that has no
-# package manager (the GPU machine: carry .deps with the device tool).
+# Copies what the build needs from this Debian machine into .deps/ (git-ignored),
+# for building on a machine that has no package manager (the GPU machine:
+# carry .deps with the device tool):
+#   include/          the header-only dependencies (fmt, toml++, CLI11, nlohmann-json)
+#   googletest/       GoogleTest's sources
+#   openblas/         OpenBLAS for the CPU engine: its headers, a CMake package
+#                     (find_package(OpenBLAS)), and its shared libraries with
+#                     libgfortran as openblas-libs.tar.xz (36 MB unpacked, 4.5 MB so);
+#                     scripts/gpu_check.sh unpacks them into openblas/lib.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-rm -rf .deps && mkdir -p .deps/include
+rm -rf .deps && mkdir -p .deps/include .deps/openblas/include .deps/openblas/lib/cmake/openblas
 cp -r /usr/include/fmt /usr/include/toml++ /usr/include/CLI /usr/include/nlohmann .deps/include/
 cp -r /usr/src/googletest .deps/googletest
+
+blas_include=/usr/include/x86_64-linux-gnu/openblas-pthread
+blas_lib=$(readlink -f /usr/lib/x86_64-linux-gnu/openblas-pthread/libopenblas.so.0)
+cp "$blas_include"/cblas.h "$blas_include"/openblas_config.h .deps/openblas/include/
+libs=$(mktemp -d)
+cp "$blas_lib" "$libs/libopenblas.so.0"
+for l in libgfortran.so.5 libquadmath.so.0; do cp "$(readlink -f /usr/lib/x86_64-linux-gnu/$l)" "$libs/$l"; done
+tar -C "$libs" -cJf .deps/openblas/openblas-libs.tar.xz .
+rm -rf "$libs"
+version=$(sed -n 's/^SET(OpenBLAS_VERSION "\(.*\)")/\1/p' /usr/lib/x86_64-linux-gnu/openblas-pthread/cmake/openblas/OpenBLASConfig.cmake)
+cat > .deps/openblas/lib/cmake/openblas/OpenBLASConfig.cmake <<EOF
+# Debian's OpenBLAS $version, staged by scripts/stage_deps.sh.
+get_filename_component(_openblas_root "\${CMAKE_CURRENT_LIST_DIR}/../../.." ABSOLUTE)
+set(OpenBLAS_VERSION "$version")
+set(OpenBLAS_INCLUDE_DIRS "\${_openblas_root}/include")
+set(OpenBLAS_LIBRARIES "\${_openblas_root}/lib/libopenblas.so.0")
+EOF
 du -sh .deps

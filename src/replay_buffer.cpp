@@ -75,10 +75,47 @@ void ReplayBuffer::load(torch::serialize::InputArchive& archive) {
   position_ = p;
 }
 
-const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
+void ReplayBuffer::draw_indices(std::int64_t batch_size, Rng& rng) {
   if (batch_size > size_)
     throw std::invalid_argument("cannot sample " + std::to_string(batch_size) + " transitions from " +
                                 std::to_string(size_));
+  indices_.resize(static_cast<std::size_t>(batch_size));
+  // Rejection sampling of distinct indices; a stamp array instead of a set
+  // (batch << size in practice, so retries are rare).
+  if (++generation_ == 0) {
+    std::fill(taken_.begin(), taken_.end(), 0);
+    generation_ = 1;
+  }
+  for (std::int64_t k = 0; k < batch_size;) {
+    const auto i = static_cast<std::int64_t>(rng.index(static_cast<std::uint64_t>(size_)));
+    if (taken_[i] == generation_) continue;
+    taken_[i] = generation_;
+    indices_[k] = i;
+    ++k;
+  }
+}
+
+void ReplayBuffer::sample_rows(std::int64_t batch_size, Rng& rng, float* rows) {
+  if (!device_.is_cpu()) throw std::logic_error("sample_rows reads a replay memory in host memory");
+  draw_indices(batch_size, rng);
+  const std::int64_t o = observation_size_, a = action_size_;
+  const float* s = states.data_ptr<float>();
+  const float* act = actions.data_ptr<float>();
+  const float* r = rewards.data_ptr<float>();
+  const float* s2 = next_states.data_ptr<float>();
+  const float* d = terminals.data_ptr<float>();
+  for (std::int64_t k = 0; k < batch_size; ++k) {
+    const std::int64_t i = indices_[k];
+    rows = std::copy_n(s + i * o, o, rows);
+    rows = std::copy_n(act + i * a, a, rows);
+    *rows++ = r[i];
+    rows = std::copy_n(s2 + i * o, o, rows);
+    *rows++ = d[i];
+  }
+}
+
+const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
+  draw_indices(batch_size, rng);
   if (index_cpu_.numel() != batch_size) {
     index_cpu_ = torch::empty({batch_size}, torch::kInt64);
     index_device_ = device_.is_cpu() ? index_cpu_ : torch::empty({batch_size}, torch::dtype(torch::kInt64).device(device_));
@@ -86,23 +123,8 @@ const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
     batch_ = {torch::empty({batch_size, observation_size_}, f), torch::empty({batch_size, action_size_}, f),
               torch::empty({batch_size, 1}, f), torch::empty({batch_size, observation_size_}, f),
               torch::empty({batch_size, 1}, f)};
-    indices_.assign(static_cast<std::size_t>(batch_size), 0);
   }
-  // Rejection sampling of distinct indices; a stamp array instead of a set
-  // (batch << size in practice, so retries are rare).
-  if (++generation_ == 0) {
-    std::fill(taken_.begin(), taken_.end(), 0);
-    generation_ = 1;
-  }
-  std::int64_t* out = index_cpu_.data_ptr<std::int64_t>();
-  for (std::int64_t k = 0; k < batch_size;) {
-    const auto i = static_cast<std::int64_t>(rng.index(static_cast<std::uint64_t>(size_)));
-    if (taken_[i] == generation_) continue;
-    taken_[i] = generation_;
-    out[k] = i;
-    indices_[k] = i;
-    ++k;
-  }
+  const std::int64_t* out = indices_.data();
   if (device_.is_cpu()) {
     // Row copies straight from the ring (what index_select does, without its dispatch).
     auto gather = [&](const torch::Tensor& from, torch::Tensor& to) {
@@ -118,6 +140,7 @@ const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
     gather(terminals, batch_.terminals);
     return batch_;
   }
+  std::copy_n(out, batch_size, index_cpu_.data_ptr<std::int64_t>());
   index_device_.copy_(index_cpu_, /*non_blocking=*/false);
   torch::index_select_out(batch_.states, states, 0, index_device_);
   torch::index_select_out(batch_.actions, actions, 0, index_device_);

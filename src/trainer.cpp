@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/action_map.h"
+#include "ddpg/batched_ddpg.h"
 #include "ddpg/build_info.h"
 #include "ddpg/checkpoint.h"
 #include "ddpg/ddpg.h"
@@ -28,7 +29,7 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-// Where a run stands between two env steps: the trainer's own part of a checkpoint.
+// Where a run stands between two env steps: its own part of a checkpoint.
 struct Progress {
   int episode = 0;  // episodes begun; [0, warmup_episodes) are the warm-up
   bool in_episode = false;
@@ -56,96 +57,174 @@ void refuse_changes(const Config& original, const Config& now, const std::string
   }
 }
 
-// One training run: Algorithm 1 with the report's warm-up and eps schedule.
-class Trainer {
+// ---- the agents of a group ------------------------------------------------------------
+
+// What the loop asks of the agents of its runs (one agent per run).
+class Agents {
  public:
-  Trainer(const Config& config, RunDirectory files, const TrainOptions& options)
-      : config_(config),
+  virtual ~Agents() = default;
+  // mu(s_k) into mu[k] for the runs k in `who`.
+  virtual void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) = 0;
+  virtual ReplayBuffer& replay(int k) = 0;
+  // One update of each agent k in `who`, on a minibatch its sampling generator draws.
+  virtual void update(const std::vector<int>& who, const std::vector<Rng*>& sampling) = 0;
+  virtual UpdateStats take_update_stats(int k) = 0;
+  // The noise-free policy of run k for its test episodes, in the actor's output units.
+  virtual DDPG& test_agent(int k) = 0;
+  // Run k's agent (networks, optimizers, sums) as a checkpoint part, and its final files.
+  virtual CheckpointPart agent_part(int k) = 0;
+  virtual const DDPG& final_agent(int k) = 0;
+};
+
+// A single run: DDPG itself (the CPU engine, or the reference).
+class OneAgent final : public Agents {
+ public:
+  OneAgent(const Config& c, std::int64_t obs, std::int64_t act, torch::Device device)
+      : agent_(c, obs, act, device), replay_(c.buffer_size, obs, act, device), batch_size_(c.batch_size) {}
+  void act(const std::vector<int>&, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
+    agent_.act(s[0], mu[0]);
+  }
+  ReplayBuffer& replay(int) override { return replay_; }
+  void update(const std::vector<int>&, const std::vector<Rng*>& sampling) override {
+    agent_.update(replay_.sample(batch_size_, *sampling[0]));
+  }
+  UpdateStats take_update_stats(int) override { return agent_.take_update_stats(); }
+  DDPG& test_agent(int) override { return agent_; }
+  CheckpointPart agent_part(int) override {
+    return {"agent", [this](torch::serialize::OutputArchive& a) { agent_.save_state(a); },
+            [this](torch::serialize::InputArchive& a) { agent_.load_state(a); }};
+  }
+  const DDPG& final_agent(int) override { return agent_; }
+
+ private:
+  DDPG agent_;
+  ReplayBuffer replay_;
+  int batch_size_;
+};
+
+// A group: one BatchedDDPG for all runs, each run's replay memory in host
+// memory, and a CPU agent through which one run's agent is tested, saved and loaded.
+class BatchedAgents final : public Agents {
+ public:
+  BatchedAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device)
+      : batched_(configs, obs, act, device), obs_(obs), act_(act), batch_size_(configs.front().batch_size) {
+    Config cpu = configs.front();
+    cpu.device = "cpu";
+    cpu.engine = "auto";
+    scratch_ = std::make_unique<DDPG>(cpu, obs, act, torch::kCPU);
+    for (const auto& c : configs) replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act));
+    obs_rows_.assign(static_cast<std::size_t>(batched_.size() * obs), 0.0f);
+    mu_rows_.assign(static_cast<std::size_t>(batched_.size() * act), 0.0f);
+    updating_.assign(static_cast<std::size_t>(batched_.size()), false);
+  }
+  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
+    for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + who[i] * obs_);
+    batched_.act(obs_rows_.data(), mu_rows_.data());
+    for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
+  }
+  ReplayBuffer& replay(int k) override { return *replays_[static_cast<std::size_t>(k)]; }
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling) override {
+    std::fill(updating_.begin(), updating_.end(), false);
+    for (std::size_t i = 0; i < who.size(); ++i) {
+      replay(who[i]).sample_rows(batch_size_, *sampling[i], batched_.minibatch_rows(who[i]));
+      updating_[static_cast<std::size_t>(who[i])] = true;
+    }
+    batched_.update(updating_);
+  }
+  UpdateStats take_update_stats(int k) override { return batched_.take_update_stats(k); }
+  DDPG& test_agent(int k) override {
+    batched_.copy_agent(k, *scratch_);
+    return *scratch_;
+  }
+  CheckpointPart agent_part(int k) override {
+    return {"agent",
+            [this, k](torch::serialize::OutputArchive& a) {
+              batched_.copy_agent(k, *scratch_);
+              scratch_->save_state(a);
+            },
+            [this, k](torch::serialize::InputArchive& a) {
+              scratch_->load_state(a);
+              batched_.load_agent(k, *scratch_);
+            }};
+  }
+  const DDPG& final_agent(int k) override {
+    batched_.copy_agent(k, *scratch_);
+    return *scratch_;
+  }
+
+ private:
+  BatchedDDPG batched_;
+  std::int64_t obs_, act_;
+  int batch_size_;
+  std::unique_ptr<DDPG> scratch_;
+  std::vector<std::unique_ptr<ReplayBuffer>> replays_;
+  std::vector<float> obs_rows_, mu_rows_;
+  std::vector<bool> updating_;
+};
+
+// ---- one run ----------------------------------------------------------------------------
+
+// Everything of one run but its agent: env, noise, generators, files, where it stands.
+class Run {
+ public:
+  Run(int index, const Config& config, RunDirectory files)
+      : index_(index),
+        config_(config),
         files_(std::move(files)),
-        options_(options),
-        device_(resolve_device(config.device)),
         env_(make_env(config.env)),
         test_env_(make_env(config.env)),  // a separate instance, as the reference's testenv
-        n_obs_(static_cast<std::int64_t>(env_->observation_size())),
-        n_act_(static_cast<std::int64_t>(env_->action_size())),
         actions_(env_->spec().action_space, config.scale_actions, config.clip_actions),
-        agent_(config, n_obs_, n_act_, device_),
-        replay_(config.buffer_size, n_obs_, n_act_, device_),
-        noise_(make_noise(config, static_cast<std::size_t>(n_act_))),
+        noise_(make_noise(config, env_->action_size())),
         eps_schedule_{config.eps_start, config.eps_decay, config.eps_min},
         warmup_rng_(derive_seed(config.seed, kWarmup)),
         noise_rng_(derive_seed(config.seed, kNoise)),
         sampling_rng_(derive_seed(config.seed, kSampling)),
-        s2_(n_obs_), mu_(n_act_), a_(n_act_), env_a_(n_act_), n_(n_act_) {
-    p_.observation.assign(static_cast<std::size_t>(n_obs_), 0.0f);
+        s2_(env_->observation_size()),
+        mu_(env_->action_size()),
+        a_(env_->action_size()),
+        env_a_(env_->action_size()),
+        n_(env_->action_size()) {
+    p_.observation.assign(env_->observation_size(), 0.0f);
   }
 
-  TrainResult run();
-  void save_checkpoint();
-  void load_checkpoint(const std::string& file);
+  const Config& config() const { return config_; }
+  const Env& env() const { return *env_; }
   bool complete() const { return p_.episode >= config_.warmup_episodes + config_.episodes && !p_.in_episode; }
-  void write_config() { files_.write_config(config_); }
-
- private:
-  std::vector<CheckpointPart> checkpoint_parts();
-  void begin_episode();
-  void end_episode();
-  void evaluate(int after_episode);
-  TrainResult finish(double steps_per_second);
-  double wall_seconds() const { return wall_before_ + seconds_since(t0_); }
   bool warming_up() const { return p_.episode < config_.warmup_episodes; }
   int training_episode() const { return p_.episode - config_.warmup_episodes; }
-  void check_finite(double value, const char* what) const;
-
-  Config config_;
-  RunDirectory files_;
-  TrainOptions options_;
-  torch::Device device_;
-  std::unique_ptr<Env> env_, test_env_;
-  std::int64_t n_obs_, n_act_;
-  ActionMap actions_;
-  DDPG agent_;
-  ReplayBuffer replay_;
-  std::unique_ptr<ExplorationNoise> noise_;
-  EpsilonSchedule eps_schedule_;
-  Rng warmup_rng_, noise_rng_, sampling_rng_;
-  Progress p_;
-  double wall_before_ = 0;  // wall seconds of earlier sessions of this run
-  std::string last_checkpoint_, loading_from_;
-  std::vector<float> s2_, mu_, a_;
-  std::vector<double> env_a_, n_;
-  Clock::time_point t0_ = Clock::now();
-};
-
-void Trainer::begin_episode() {
-  // Initialize the random process N; receive the initial observation s_1.
-  if (!warming_up()) {
-    p_.eps = eps_schedule_(training_episode());
-    noise_->on_episode_start();
+  const float* observation() const { return p_.observation.data(); }
+  float* mu() { return mu_.data(); }
+  Rng& sampling_rng() { return sampling_rng_; }
+  std::int64_t total_steps() const { return p_.total_steps; }
+  void write_config() { files_.write_config(config_); }
+  void start_session() {
+    session_start_ = Clock::now();
+    steps_at_start_ = p_.total_steps;
   }
-  env_->reset(p_.env_seeded ? std::nullopt : std::optional<std::uint64_t>(derive_seed(config_.seed, kTrainEnv)),
-              p_.observation.data());
-  p_.env_seeded = true;
-  p_.episode_return = 0;
-  p_.episode_length = 0;
-  p_.in_episode = true;
-}
 
-TrainResult Trainer::run() {
-  const int all_episodes = config_.warmup_episodes + config_.episodes;
-  const auto t_session = Clock::now();
-  const std::int64_t steps_at_start = p_.total_steps;
-  std::vector<float>& s = p_.observation;
-  while (p_.episode < all_episodes) {
-    if (!p_.in_episode) begin_episode();
+  void begin_episode_if_needed() {
+    if (p_.in_episode) return;
+    // Initialize the random process N; receive the initial observation s_1.
+    if (!warming_up()) {
+      p_.eps = eps_schedule_(training_episode());
+      noise_->on_episode_start();
+    }
+    env_->reset(p_.env_seeded ? std::nullopt : std::optional<std::uint64_t>(derive_seed(config_.seed, kTrainEnv)),
+                p_.observation.data());
+    p_.env_seeded = true;
+    p_.episode_return = 0;
+    p_.episode_length = 0;
+    p_.in_episode = true;
+  }
+
+  // a_t (warm-up: uniform random; else mu(s_t) + eps_k N_t, mu already in mu()), executed and stored.
+  StepResult step(ReplayBuffer& replay) {
     if (warming_up()) {
       // Warm-up (report sec. 3.3): uniform random actions over the env's bounds, stored, no updates.
-      for (std::int64_t i = 0; i < n_act_; ++i)
+      for (std::size_t i = 0; i < env_a_.size(); ++i)
         env_a_[i] = warmup_rng_.uniform(env_->spec().action_space.low[i], env_->spec().action_space.high[i]);
       actions_.from_env(env_a_.data(), a_.data());
     } else {
-      // Select a_t = mu(s_t) + eps_k N_t
-      agent_.act(s.data(), mu_.data());
       for (float m : mu_) check_finite(m, "the actor's action");
       noise_->sample(noise_rng_, n_.data());
       actions_.explore(mu_.data(), n_.data(), p_.eps, a_.data());
@@ -155,154 +234,284 @@ TrainResult Trainer::run() {
     const StepResult r = env_->step(env_a_.data(), s2_.data());
     for (float x : s2_) check_finite(x, "an observation");
     // Store (s_t, a_t, r_t, s_{t+1}) in R
-    replay_.add(s.data(), a_.data(), r.reward, s2_.data(), r.terminated);
+    replay.add(p_.observation.data(), a_.data(), r.reward, s2_.data(), r.terminated);
     ++p_.total_steps;
-    // Sample a minibatch; update critic, actor and targets
-    if (!warming_up() && replay_.size() >= config_.batch_size)
-      agent_.update(replay_.sample(config_.batch_size, sampling_rng_));
+    return r;
+  }
+
+  bool updates_now(const ReplayBuffer& replay) const { return !warming_up() && replay.size() >= config_.batch_size; }
+
+  // After the update: the step's return, the next state, and the end of the episode.
+  void after_step(const StepResult& r, Agents& agents, const TrainObserver& observer) {
     p_.episode_return += r.reward;
     ++p_.episode_length;
-    s.swap(s2_);
-    if (r.terminated || r.truncated) end_episode();
+    p_.observation.swap(s2_);
+    if (r.terminated || r.truncated) end_episode(agents, observer);
+  }
 
-    if (options_.stop_signal && options_.stop_signal->load() != 0) {
-      save_checkpoint();
-      TrainResult stopped;
-      stopped.run_dir = files_.dir();
-      stopped.total_steps = p_.total_steps;
-      stopped.episodes = std::max(0, training_episode());
-      stopped.stopped_by_signal = options_.stop_signal->load();
-      return stopped;
+  void save_checkpoint(Agents& agents) {
+    last_checkpoint_ = write_checkpoint((fs::path(files_.dir()) / "checkpoints").string(), p_.total_steps,
+                                        checkpoint_parts(agents), config_.keep_checkpoints);
+  }
+  void load_checkpoint(const std::string& file, Agents& agents, const torch::Device& device) {
+    loading_from_ = file;
+    read_checkpoint(file, checkpoint_parts(agents), device);
+    last_checkpoint_ = file;
+  }
+
+  TrainResult stopped_result(int signal) const {
+    TrainResult r;
+    r.run_dir = files_.dir();
+    r.total_steps = p_.total_steps;
+    r.episodes = std::max(0, training_episode());
+    r.stopped_by_signal = signal;
+    return r;
+  }
+
+  TrainResult finish(Agents& agents, const std::string& device) {
+    TrainResult result;
+    result.run_dir = files_.dir();
+    result.total_steps = p_.total_steps;
+    result.episodes = config_.episodes;
+    result.wall_seconds = wall_seconds();
+    result.steps_per_second = static_cast<double>(p_.total_steps - std::max(steps_at_start_, p_.warmup_steps)) /
+                              std::max(seconds_since(session_start_), 1e-9);
+    if (!p_.final_returns.empty()) {
+      const Summary s = summarize(p_.final_returns);
+      result.final_test_mean = s.mean;
+      result.final_test_std = s.std;
+    }
+    const RunSummary summary{config_.env, config_.noise, config_.seed, config_.episodes, p_.total_steps,
+                             p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
+                             result.steps_per_second, device, config_.threads};
+    files_.finish(agents.final_agent(index_), actions_,
+                  policy_metadata(config_, env_->spec(), p_.total_steps, config_.episodes, result.final_test_mean),
+                  summary);
+    return result;
+  }
+
+ private:
+  void end_episode(Agents& agents, const TrainObserver& observer) {
+    p_.in_episode = false;
+    const int k = training_episode();
+    ++p_.episode;
+    if (k < 0) {  // a warm-up episode ends
+      p_.warmup_steps = p_.total_steps;
+      return;
+    }
+    EpisodeRecord record{k, p_.total_steps, p_.episode_return, p_.episode_length, p_.eps,
+                         agents.take_update_stats(index_), wall_seconds()};
+    check_finite(record.episode_return, "the episode return");
+    if (record.stats.updates > 0) {
+      check_finite(record.stats.critic_loss, "the critic loss");
+      check_finite(record.stats.actor_loss, "the actor loss");
+    }
+    files_.record_episode(record);
+    const bool last = k + 1 == config_.episodes;
+    if (config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0)))
+      evaluate(k, agents.test_agent(index_), observer);
+    if (last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)) save_checkpoint(agents);
+    if (observer.on_episode) observer.on_episode(index_, record);
+  }
+
+  void evaluate(int after_episode, DDPG& agent, const TrainObserver& observer) {
+    // mu(s) without noise, on the separate test env, from the same starts every time.
+    const ActionFn policy = [&](const float* s, double* env_action) {
+      agent.act(s, mu_.data());
+      actions_.exploit(mu_.data(), a_.data());
+      actions_.to_env(a_.data(), env_action);
+    };
+    p_.final_returns.clear();
+    for (int i = 0; i < config_.test_episodes; ++i) {
+      RolloutOptions watch;
+      if (observer.watch_test_episode) watch.on_step = observer.watch_test_episode(index_, after_episode, i);
+      const EpisodeResult e = rollout(*test_env_, test_episode_seed(config_.seed, i), policy, watch);
+      files_.record_test_episode(after_episode, p_.total_steps, i, e);
+      p_.final_returns.push_back(e.total_reward);
     }
   }
-  return finish(static_cast<double>(p_.total_steps - std::max(steps_at_start, p_.warmup_steps)) /
-                std::max(seconds_since(t_session), 1e-9));
-}
 
-void Trainer::end_episode() {
-  p_.in_episode = false;
-  const int k = training_episode();
-  ++p_.episode;
-  if (k < 0) {  // a warm-up episode ends
-    p_.warmup_steps = p_.total_steps;
-    return;
+  std::vector<CheckpointPart> checkpoint_parts(Agents& agents) {
+    ReplayBuffer& replay = agents.replay(index_);
+    return {
+        {"progress",
+         [this](torch::serialize::OutputArchive& a) {
+           Progress p = p_;
+           p.wall_seconds = wall_seconds();
+           p.config_toml = to_toml(config_);
+           a.write("json", c10::IValue(nlohmann::json(p).dump()));
+         },
+         [this](torch::serialize::InputArchive& a) {
+           c10::IValue json;
+           a.read("json", json);
+           Progress p = nlohmann::json::parse(json.toStringRef()).get<Progress>();
+           // The checkpoint's own config, not only config.toml (which a person may have edited).
+           Config saved;
+           apply_toml(saved, p.config_toml, "the checkpoint");
+           refuse_changes(saved, config_, "from '" + loading_from_ + "'");
+           if (p.observation.size() != env_->observation_size())
+             throw Error("the checkpoint's observation has the wrong size");
+           p_ = std::move(p);
+           wall_before_ = p_.wall_seconds;
+           t0_ = Clock::now();
+         }},
+        agents.agent_part(index_),
+        {"replay", [&replay](torch::serialize::OutputArchive& a) { replay.save(a); },
+         [&replay](torch::serialize::InputArchive& a) { replay.load(a); }},
+        {"noise", [this](torch::serialize::OutputArchive& a) { noise_->save(a); },
+         [this](torch::serialize::InputArchive& a) { noise_->load(a); }},
+        env_part("train_env", *env_),
+        rng_part("warmup_rng", warmup_rng_),
+        rng_part("noise_rng", noise_rng_),
+        rng_part("sampling_rng", sampling_rng_),
+        torch_rng_part(),
+        files_.checkpoint_part(),
+    };
   }
-  EpisodeRecord record{k, p_.total_steps, p_.episode_return, p_.episode_length, p_.eps, agent_.take_update_stats(),
-                       wall_seconds()};
-  check_finite(record.episode_return, "the episode return");
-  if (record.stats.updates > 0) {
-    check_finite(record.stats.critic_loss, "the critic loss");
-    check_finite(record.stats.actor_loss, "the actor loss");
-  }
-  files_.record_episode(record);
-  const bool last = k + 1 == config_.episodes;
-  if (config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0)))
-    evaluate(k);
-  if (last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)) save_checkpoint();
-  if (options_.observer.on_episode) options_.observer.on_episode(record);
-}
 
-void Trainer::evaluate(int after_episode) {
-  // mu(s) without noise, on the separate test env, from the same starts every time.
-  const ActionFn policy = [this](const float* s, double* env_action) {
-    agent_.act(s, mu_.data());
-    actions_.exploit(mu_.data(), a_.data());
-    actions_.to_env(a_.data(), env_action);
+  void check_finite(double value, const char* what) const {
+    if (std::isfinite(value)) return;
+    const std::string where = warming_up() ? fmt::format("warm-up episode {}", p_.episode)
+                                           : fmt::format("training episode {}", training_episode());
+    throw Error(fmt::format("training stopped: {} became {} in {} at env step {}; {}", what, value, where,
+                            p_.total_steps + 1,
+                            last_checkpoint_.empty() ? "no checkpoint was written yet"
+                                                     : "the last good checkpoint is " + last_checkpoint_));
+  }
+  double wall_seconds() const { return wall_before_ + seconds_since(t0_); }
+
+  int index_;
+  Config config_;
+  RunDirectory files_;
+  std::unique_ptr<Env> env_, test_env_;
+  ActionMap actions_;
+  std::unique_ptr<ExplorationNoise> noise_;
+  EpsilonSchedule eps_schedule_;
+  Rng warmup_rng_, noise_rng_, sampling_rng_;
+  Progress p_;
+  double wall_before_ = 0;  // wall seconds of earlier sessions of this run
+  Clock::time_point t0_ = Clock::now(), session_start_ = Clock::now();
+  std::int64_t steps_at_start_ = 0;
+  std::string last_checkpoint_, loading_from_;
+  std::vector<float> s2_, mu_, a_;
+  std::vector<double> env_a_, n_;
+};
+
+// Algorithm 1 for every run of a group at once: each step, the runs act (their
+// agents' mu together), step their own envs, store, and the agents that are
+// past their warm-up update together.
+// Runs marked `done` (finished with their final files) are left alone.
+std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agents& agents, const std::string& device,
+                                   const std::vector<bool>& done, const TrainOptions& options) {
+  std::vector<TrainResult> results(runs.size());
+  std::vector<int> active, acting, updating;
+  auto finish = [&](int k) {
+    results[static_cast<std::size_t>(k)] = runs[static_cast<std::size_t>(k)]->finish(agents, device);
+    if (options.observer.on_run_finished) options.observer.on_run_finished(k, results[static_cast<std::size_t>(k)]);
   };
-  p_.final_returns.clear();
-  for (int i = 0; i < config_.test_episodes; ++i) {
-    RolloutOptions watch;
-    if (options_.observer.watch_test_episode) watch.on_step = options_.observer.watch_test_episode(after_episode, i);
-    const EpisodeResult e = rollout(*test_env_, test_episode_seed(config_.seed, i), policy, watch);
-    files_.record_test_episode(after_episode, p_.total_steps, i, e);
-    p_.final_returns.push_back(e.total_reward);
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    if (done[k]) continue;
+    runs[k]->start_session();
+    // A run that stopped after its last checkpoint but before its final files writes them now.
+    if (runs[k]->complete()) finish(static_cast<int>(k));
+    else active.push_back(static_cast<int>(k));
   }
-}
+  std::vector<const float*> s;
+  std::vector<float*> mu;
+  std::vector<Rng*> sampling;
+  std::vector<StepResult> stepped(runs.size());
+  while (!active.empty()) {
+    // Select a_t = mu(s_t) + eps_k N_t: mu of every run past its warm-up, together
+    acting.clear(), s.clear(), mu.clear();
+    for (int k : active) {
+      Run& run = *runs[static_cast<std::size_t>(k)];
+      run.begin_episode_if_needed();
+      if (run.warming_up()) continue;
+      acting.push_back(k);
+      s.push_back(run.observation());
+      mu.push_back(run.mu());
+    }
+    if (!acting.empty()) agents.act(acting, s, mu);
+    // Execute a_t, observe r_t and s_{t+1}, store the transition: each run in its own env
+    updating.clear(), sampling.clear();
+    for (int k : active) {
+      Run& run = *runs[static_cast<std::size_t>(k)];
+      stepped[static_cast<std::size_t>(k)] = run.step(agents.replay(k));
+      if (run.updates_now(agents.replay(k))) {
+        updating.push_back(k);
+        sampling.push_back(&run.sampling_rng());
+      }
+    }
+    // Sample a minibatch for each; update critics, actors and targets
+    if (!updating.empty()) agents.update(updating, sampling);
+    std::vector<int> still;
+    for (int k : active) {
+      Run& run = *runs[static_cast<std::size_t>(k)];
+      run.after_step(stepped[static_cast<std::size_t>(k)], agents, options.observer);
+      if (run.complete()) finish(k);
+      else still.push_back(k);
+    }
+    active.swap(still);
 
-void Trainer::check_finite(double value, const char* what) const {
-  if (std::isfinite(value)) return;
-  const std::string where = warming_up() ? fmt::format("warm-up episode {}", p_.episode)
-                                         : fmt::format("training episode {}", training_episode());
-  throw Error(fmt::format("training stopped: {} became {} in {} at env step {}; {}", what, value, where,
-                          p_.total_steps + 1,
-                          last_checkpoint_.empty() ? "no checkpoint was written yet"
-                                                   : "the last good checkpoint is " + last_checkpoint_));
-}
-
-TrainResult Trainer::finish(double steps_per_second) {
-  TrainResult result;
-  result.run_dir = files_.dir();
-  result.total_steps = p_.total_steps;
-  result.episodes = config_.episodes;
-  result.wall_seconds = wall_seconds();
-  result.steps_per_second = steps_per_second;
-  if (!p_.final_returns.empty()) {
-    const Summary s = summarize(p_.final_returns);
-    result.final_test_mean = s.mean;
-    result.final_test_std = s.std;
+    if (options.stop_signal && options.stop_signal->load() != 0) {
+      for (int k : active) {
+        runs[static_cast<std::size_t>(k)]->save_checkpoint(agents);
+        results[static_cast<std::size_t>(k)] = runs[static_cast<std::size_t>(k)]->stopped_result(options.stop_signal->load());
+      }
+      break;
+    }
   }
-  const RunSummary summary{config_.env, config_.noise, config_.seed, config_.episodes, p_.total_steps,
-                           p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
-                           result.steps_per_second, device_.str(), config_.threads};
-  files_.finish(agent_, actions_,
-                policy_metadata(config_, env_->spec(), p_.total_steps, config_.episodes, result.final_test_mean),
-                summary);
-  return result;
+  return results;
 }
 
-// ---- checkpoints ------------------------------------------------------------------
-
-std::vector<CheckpointPart> Trainer::checkpoint_parts() {
-  return {
-      {"progress",
-       [this](torch::serialize::OutputArchive& a) {
-         Progress p = p_;
-         p.wall_seconds = wall_seconds();
-         p.config_toml = to_toml(config_);
-         a.write("json", c10::IValue(nlohmann::json(p).dump()));
-       },
-       [this](torch::serialize::InputArchive& a) {
-         c10::IValue json;
-         a.read("json", json);
-         Progress p = nlohmann::json::parse(json.toStringRef()).get<Progress>();
-         // The checkpoint's own config, not only config.toml (which a person may have edited).
-         Config saved;
-         apply_toml(saved, p.config_toml, "the checkpoint");
-         refuse_changes(saved, config_, "from '" + loading_from_ + "'");
-         if (static_cast<std::int64_t>(p.observation.size()) != n_obs_)
-           throw Error("the checkpoint's observation has the wrong size");
-         p_ = std::move(p);
-         wall_before_ = p_.wall_seconds;
-         t0_ = Clock::now();
-       }},
-      {"agent", [this](torch::serialize::OutputArchive& a) { agent_.save_state(a); },
-       [this](torch::serialize::InputArchive& a) { agent_.load_state(a); }},
-      {"replay", [this](torch::serialize::OutputArchive& a) { replay_.save(a); },
-       [this](torch::serialize::InputArchive& a) { replay_.load(a); }},
-      {"noise", [this](torch::serialize::OutputArchive& a) { noise_->save(a); },
-       [this](torch::serialize::InputArchive& a) { noise_->load(a); }},
-      env_part("train_env", *env_),
-      rng_part("warmup_rng", warmup_rng_),
-      rng_part("noise_rng", noise_rng_),
-      rng_part("sampling_rng", sampling_rng_),
-      torch_rng_part(),
-      files_.checkpoint_part(),
-  };
+std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool batched, const torch::Device& device) {
+  const auto env = make_env(configs.front().env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  if (!batched) {
+    torch::manual_seed(derive_seed(configs.front().seed, kTorchInit));  // the networks' initial weights
+    return std::make_unique<OneAgent>(configs.front(), obs, act, device);
+  }
+  return std::make_unique<BatchedAgents>(configs, obs, act, device);  // each agent from its own seed's stream
 }
 
-void Trainer::save_checkpoint() {
-  last_checkpoint_ =
-      write_checkpoint((fs::path(files_.dir()) / "checkpoints").string(), p_.total_steps, checkpoint_parts(),
-                       config_.keep_checkpoints);
-}
+// A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
+bool single_run_batched(const Config& c, const torch::Device& device) { return device.is_cuda() && c.engine == "auto"; }
 
-void Trainer::load_checkpoint(const std::string& file) {
-  loading_from_ = file;
-  read_checkpoint(file, checkpoint_parts(), device_);
-  last_checkpoint_ = file;
+TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {
+  const torch::Device device = resolve_device(config.device);
+  auto agents = make_agents({config}, single_run_batched(config, device), device);
+  std::vector<std::unique_ptr<Run>> runs;
+  if (!resuming) {
+    runs.push_back(std::make_unique<Run>(0, config, RunDirectory::create(run_dir, config)));
+    return run_group(runs, *agents, device.str(), {false}, options).front();
+  }
+  runs.push_back(std::make_unique<Run>(0, config, RunDirectory::reopen(run_dir)));
+  const CheckpointSearch found = find_latest_checkpoint((fs::path(run_dir) / "checkpoints").string());
+  for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";
+  if (!found.latest) throw Error("cannot resume '" + run_dir + "': no valid checkpoint in its checkpoints/");
+  runs.front()->load_checkpoint(*found.latest, *agents, device);
+  std::cout << "from " << *found.latest << "\n";
+  // Complete but without summary.json: stopped after the last checkpoint; run_group() then only writes the final files.
+  std::error_code ec;
+  if (runs.front()->complete() && fs::exists(fs::path(run_dir) / "summary.json", ec)) {
+    TrainResult done;
+    done.run_dir = run_dir;
+    done.already_complete = true;
+    return done;
+  }
+  runs.front()->write_config();
+  return run_group(runs, *agents, device.str(), {false}, options).front();
 }
 
 }  // namespace
+
+std::string group_key(const Config& c) {
+  std::string key;
+  for (const char* k : {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "gamma", "tau", "batch_size",
+                        "actor_lr", "critic_lr", "critic_weight_decay", "mask_terminals", "device", "engine"})
+    key += std::string(k) + "=" + value_text(c, k) + "\n";
+  return key;
+}
 
 TrainResult train(const Config& config, const std::string& run_dir, const TrainOptions& options) {
   validate(config, "config");
@@ -310,9 +519,7 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
   resolve_device(config.device);  // fail before touching the directory
   create_run_directory(run_dir);
   const DirectoryLock lock(run_dir, "run directory");
-  torch::manual_seed(derive_seed(config.seed, kTorchInit));  // the networks' initial weights
-  Trainer trainer(config, RunDirectory::create(run_dir, config), options);
-  return trainer.run();
+  return train_one(config, run_dir, false, options);
 }
 
 Config load_run_config(const std::string& run_dir) {
@@ -330,24 +537,62 @@ TrainResult resume(const std::string& run_dir, const Config& config, const Train
   const DirectoryLock lock(run_dir, "run directory");
   refuse_changes(original, config, "'" + run_dir + "'");
   configure_runtime(config.threads);
-  const CheckpointSearch found = find_latest_checkpoint((fs::path(run_dir) / "checkpoints").string());
-  for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";
-  if (!found.latest) throw Error("cannot resume '" + run_dir + "': no valid checkpoint in its checkpoints/");
-  torch::manual_seed(derive_seed(config.seed, kTorchInit));  // overwritten by the checkpoint's weights
-  Trainer trainer(config, RunDirectory::reopen(run_dir), options);
-  trainer.load_checkpoint(*found.latest);
-  std::cout << "from " << *found.latest << "\n";
-  // Complete but without summary.json: stopped after the last checkpoint;
-  // run() then only writes the final files.
-  std::error_code ec;
-  if (trainer.complete() && fs::exists(fs::path(run_dir) / "summary.json", ec)) {
-    TrainResult done;
-    done.run_dir = run_dir;
-    done.already_complete = true;
-    return done;
+  return train_one(config, run_dir, true, options);
+}
+
+std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const TrainOptions& options) {
+  if (group.empty()) throw UsageError("a group needs at least one run");
+  for (const auto& r : group) {
+    validate(r.config, r.dir);
+    if (group_key(r.config) != group_key(group.front().config))
+      throw UsageError(fmt::format("runs '{}' and '{}' cannot train as one group: they differ in a key the update "
+                                   "sees ({})",
+                                   group.front().dir, r.dir, group_key(r.config)));
   }
-  trainer.write_config();
-  return trainer.run();
+  configure_runtime(group.front().config.threads);
+  const torch::Device device = resolve_device(group.front().config.device);
+  std::vector<Config> configs;
+  for (const auto& r : group) configs.push_back(r.config);
+  // Each run's directory: locked for the whole group, then started, resumed or left as finished.
+  std::vector<std::unique_ptr<DirectoryLock>> locks;
+  std::vector<std::unique_ptr<Run>> runs;
+  std::vector<std::string> latest(group.size());
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    const auto& r = group[k];
+    std::error_code ec;
+    const bool exists = fs::exists(fs::path(r.dir) / "config.toml", ec);
+    if (exists) {
+      const CheckpointSearch found = find_latest_checkpoint((fs::path(r.dir) / "checkpoints").string());
+      for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";
+      if (found.latest) latest[k] = *found.latest;
+    }
+    if (latest[k].empty()) {  // never started, or stopped before its first checkpoint
+      if (fs::exists(r.dir, ec)) remove_tree(r.dir);
+      create_run_directory(r.dir);
+    } else {
+      refuse_changes(load_run_config(r.dir), r.config, "'" + r.dir + "'");
+    }
+    locks.push_back(std::make_unique<DirectoryLock>(r.dir, "run directory"));
+    runs.push_back(std::make_unique<Run>(static_cast<int>(k), r.config,
+                                         latest[k].empty() ? RunDirectory::create(r.dir, r.config)
+                                                           : RunDirectory::reopen(r.dir)));
+  }
+  auto agents = make_agents(configs, /*batched=*/true, device);
+  std::vector<bool> done(group.size(), false);
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    if (latest[k].empty()) continue;
+    runs[k]->load_checkpoint(latest[k], *agents, device);
+    std::error_code ec;
+    done[k] = runs[k]->complete() && fs::exists(fs::path(group[k].dir) / "summary.json", ec);
+    if (!done[k]) runs[k]->write_config();
+  }
+  auto results = run_group(runs, *agents, device.str(), done, options);
+  for (std::size_t k = 0; k < group.size(); ++k)
+    if (done[k]) {
+      results[k].run_dir = group[k].dir;
+      results[k].already_complete = true;
+    }
+  return results;
 }
 
 }  // namespace ddpg

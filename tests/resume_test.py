@@ -20,8 +20,8 @@ def rows_without_wall(path):
         return [",".join(line.rstrip("\n").split(",")[:9]) for line in f]
 
 
-def start(out):
-    return subprocess.Popen([harness.ARGS.ddpg, "train", *RUN, "--out", out], stdout=subprocess.DEVNULL,
+def start(out, *extra):
+    return subprocess.Popen([harness.ARGS.ddpg, "train", *RUN, *extra, "--out", out], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
 
 
@@ -41,11 +41,12 @@ class Resume(unittest.TestCase):
         cls.reference = harness.tmp("reference")
         harness.ddpg("train", *RUN, "--out", cls.reference, check=True)
 
-    def assert_same_as_reference(self, run):
+    def assert_same_as_reference(self, run, reference=None):
+        reference = reference or self.reference
         self.assertEqual(rows_without_wall(os.path.join(run, "episodes.csv")),
-                         rows_without_wall(os.path.join(self.reference, "episodes.csv")))
+                         rows_without_wall(os.path.join(reference, "episodes.csv")))
         for name in ["eval.csv", "agent.pt", "actor.pt"]:
-            self.assertTrue(filecmp.cmp(os.path.join(run, name), os.path.join(self.reference, name), shallow=False),
+            self.assertTrue(filecmp.cmp(os.path.join(run, name), os.path.join(reference, name), shallow=False),
                             f"{name} differs from the uninterrupted run")
 
     def test_sigkill_at_an_arbitrary_moment_then_resume_is_bit_identical(self):
@@ -62,6 +63,23 @@ class Resume(unittest.TestCase):
             r = harness.ddpg("train", "--resume", run, check=True)
             self.assertIn("from ", r.stdout)
             self.assert_same_as_reference(run)
+
+    def test_the_reference_path_resumes_bit_identically_too(self):
+        # engine = "reference": autograd and torch::optim::Adam instead of the CPU engine.
+        reference = harness.tmp("reference-path")
+        harness.ddpg("train", *RUN, "--set", "engine=reference", "--out", reference, check=True)
+        run = harness.tmp("killed-reference-path")
+        proc = start(run, "--set", "engine=reference")
+        wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
+        time.sleep(0.7)
+        proc.kill()
+        proc.wait()
+        self.assertEqual(proc.returncode, -signal.SIGKILL, "the run finished before the kill")
+        harness.ddpg("train", "--resume", run, check=True)
+        self.assert_same_as_reference(run, reference)
+        # And the two paths train the same up to rounding, not the same bits.
+        self.assertFalse(filecmp.cmp(os.path.join(run, "agent.pt"), os.path.join(self.reference, "agent.pt"),
+                                     shallow=False))
 
     def test_sigterm_and_sigint_checkpoint_then_exit(self):
         for sig, code in [(signal.SIGTERM, 143), (signal.SIGINT, 130)]:

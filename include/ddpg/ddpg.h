@@ -67,6 +67,9 @@ class DDPG {
   void save_state(torch::serialize::OutputArchive& archive) const;
   void load_state(torch::serialize::InputArchive& archive);
 
+  // The running sums behind take_update_stats() (BatchedDDPG moves them in and out).
+  UpdateSums& update_sums() { return sums_; }
+
   // Which update runs: the CPU engine (cpu_engine.h) or the reference below, and why.
   bool uses_cpu_engine() const { return engine_ != nullptr; }
   const std::string& engine_reason() const { return engine_reason_; }

@@ -32,6 +32,9 @@ class ReplayBuffer {
   // N distinct transitions drawn uniformly (without replacement within the
   // batch, like the reference's random.sample). Requires size() >= N.
   const Batch& sample(std::int64_t batch_size, Rng& rng);
+  // The same draw as sample(), written as N packed rows of s, a, r, s', terminal
+  // (obs + act + 1 + obs + 1 floats each) at `rows` (BatchedDDPG::minibatch_rows).
+  void sample_rows(std::int64_t batch_size, Rng& rng, float* rows);
   // The indices the last sample() drew.
   const std::vector<std::int64_t>& last_indices() const { return indices_; }
 
@@ -46,6 +49,8 @@ class ReplayBuffer {
   torch::Tensor states, actions, rewards, next_states, terminals;
 
  private:
+  void draw_indices(std::int64_t batch_size, Rng& rng);  // into indices_
+
   std::int64_t capacity_, observation_size_, action_size_;
   std::int64_t size_ = 0, position_ = 0;
   torch::Device device_;

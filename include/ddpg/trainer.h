@@ -8,9 +8,15 @@
 //   actor.pt      the TorchScript policy (see policy.h)
 //   summary.json  final test statistics, steps, wall time
 //   checkpoints/  everything needed to continue exactly (see checkpoint.h)
+//
+// A group of runs (many seeds) trains as one: every run steps its own env in
+// turn and one BatchedDDPG (batched_ddpg.h) updates all their agents at once.
+// Each run is still the experiment of its own seed, with its own ordinary run
+// directory, checkpoints included.
 #include <atomic>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "ddpg/config.h"
 #include "ddpg/rollout.h"
@@ -30,17 +36,19 @@ struct TrainResult {
   bool already_complete = false;  // resume found nothing left to do
 };
 
-// What the command layer watches while a run trains; each may be left empty.
+// What the command layer watches while runs train; each may be left empty.
 struct TrainObserver {
-  // After each training episode, its row of episodes.csv (a progress line).
-  std::function<void(const EpisodeRecord&)> on_episode;
+  // After each training episode of run `run` (0 for a single run), its row of episodes.csv.
+  std::function<void(int run, const EpisodeRecord&)> on_episode;
   // Before each noise-free test episode: something to watch its steps (a GIF of it), or nothing.
-  std::function<StepObserver(int after_episode, int test_episode)> watch_test_episode;
+  std::function<StepObserver(int run, int after_episode, int test_episode)> watch_test_episode;
+  // After a run of a group wrote its final files.
+  std::function<void(int run, const TrainResult&)> on_run_finished;
 };
 
 struct TrainOptions {
   // Set (by a signal handler) to a signal number: finish the current step,
-  // write a checkpoint, close the files and return.
+  // write a checkpoint of every unfinished run, close the files and return.
   const std::atomic<int>* stop_signal = nullptr;
   TrainObserver observer;
 };
@@ -54,5 +62,18 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
 // bit the run that was never interrupted.
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options);
 Config load_run_config(const std::string& run_dir);
+
+// One run of a group: its config and directory. A directory with a valid
+// checkpoint resumes from it, a finished one is left alone, any other starts afresh.
+struct GroupRun {
+  Config config;
+  std::string dir;
+};
+// Trains the runs as one batched group on configs[0].device. They must agree
+// in everything the update sees (group_key()). Results in the runs' order.
+std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const TrainOptions& options);
+// The config keys that runs of one group must share, as one text: the
+// networks, the update's hyperparameters, the env (its shapes), the device.
+std::string group_key(const Config& config);
 
 }  // namespace ddpg

@@ -2,6 +2,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -22,6 +23,7 @@
 #include "ddpg/ddpg.h"
 #include "ddpg/config.h"
 #include "ddpg/errors.h"
+#include "ddpg/group_file.h"
 #include "ddpg/run_files.h"
 #include "ddpg/trainer.h"
 #ifdef DDPG_HAVE_RENDER
@@ -48,7 +50,7 @@ extern "C" void on_stop_signal(int sig) {
 class ProgressLine {
  public:
   ProgressLine(int episodes, bool interactive) : episodes_(episodes), interactive_(interactive) {}
-  void operator()(const EpisodeRecord& r) {
+  void operator()(int, const EpisodeRecord& r) {
     if (!first_) first_ = r;  // where this session began
     const bool last = r.episode + 1 == episodes_;
     if (!interactive_ && (r.episode + 1) % 10 != 0 && !last) return;
@@ -73,12 +75,12 @@ class ProgressLine {
 
 // --render-every K: the first test episode after every K-th training episode
 // (and the last) as RUN/renders/episode-<k>.gif.
-std::function<StepObserver(int, int)> test_episode_gifs(const Config& config, const std::string& run_dir, int every) {
+std::function<StepObserver(int, int, int)> test_episode_gifs(const Config& config, const std::string& run_dir, int every) {
 #ifndef DDPG_HAVE_RENDER
   (void)config, (void)run_dir, (void)every;
   throw UsageError("--render-every: this ddpg was built without rendering (Cairo, giflib)");
 #else
-  return [=](int after_episode, int test_episode) -> StepObserver {
+  return [=](int, int after_episode, int test_episode) -> StepObserver {
     const bool last = after_episode + 1 == config.episodes;
     if (test_episode != 0 || ((after_episode + 1) % every != 0 && !last)) return nullptr;
     const auto dir = std::filesystem::path(run_dir) / "renders";
@@ -95,8 +97,90 @@ std::function<StepObserver(int, int)> test_episode_gifs(const Config& config, co
 #endif
 }
 
+// "1-10", "1,3,5", "1-3,7" -> the seeds, in order; UsageError naming the problem.
+std::vector<std::uint64_t> parse_seed_list(const std::string& text) {
+  std::vector<std::uint64_t> seeds;
+  std::size_t start = 0;
+  for (;;) {
+    const auto comma = text.find(',', start);
+    const std::string part = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const auto dash = part.find('-');
+    auto number = [&](const std::string& s) -> std::uint64_t {
+      if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+        throw UsageError("--seeds: '" + text + "' is not a list like 1-10 or 1,3,5");
+      return std::stoull(s);
+    };
+    const std::uint64_t a = number(part.substr(0, dash)), b = dash == std::string::npos ? a : number(part.substr(dash + 1));
+    if (b < a) throw UsageError("--seeds: the range '" + part + "' runs backwards");
+    for (std::uint64_t x = a; x <= b; ++x) {
+      if (std::find(seeds.begin(), seeds.end(), x) != seeds.end())
+        throw UsageError(fmt::format("--seeds: seed {} is listed twice", x));
+      seeds.push_back(x);
+    }
+    if (comma == std::string::npos) return seeds;
+    start = comma + 1;
+  }
+}
+
+// A group's progress: a line as runs finish, and every 10 s a count of episodes and env steps.
+class GroupProgress {
+ public:
+  explicit GroupProgress(std::size_t runs) : episodes_(runs, 0) {}
+  void episode(int run, const EpisodeRecord& r) {
+    episodes_[static_cast<std::size_t>(run)] = r.episode + 1;
+    steps_ += r.length;
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0_).count();
+    if (elapsed < next_) return;
+    next_ = elapsed + 10;
+    const int fewest = *std::min_element(episodes_.begin(), episodes_.end());
+    std::cout << fmt::format("{} elapsed: {} runs, fewest episodes done {}, {:.0f} env steps/s over the group\n",
+                             duration_text(elapsed), episodes_.size(), fewest, steps_ / std::max(elapsed, 1e-9))
+              << std::flush;
+  }
+  void finished(const TrainResult& r) {
+    std::cout << fmt::format("finished {}: final test return {:.2f} ({} env steps)\n", r.run_dir, r.final_test_mean,
+                             r.total_steps)
+              << std::flush;
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  std::vector<int> episodes_;
+  double steps_ = 0, next_ = 10;
+  Clock::time_point t0_ = Clock::now();
+};
+
+int run_group_command(std::vector<GroupRun> runs, const std::string& what) {
+  TrainOptions options;
+  auto progress = std::make_shared<GroupProgress>(runs.size());
+  options.observer.on_episode = [progress](int run, const EpisodeRecord& r) { progress->episode(run, r); };
+  options.observer.on_run_finished = [progress](int, const TrainResult& r) { progress->finished(r); };
+  options.stop_signal = install_stop_handlers();
+  std::cout << fmt::format("ddpg train: {} runs as one batched group on {} ({})\n", runs.size(),
+                           runs.front().config.device, what)
+            << std::flush;
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::vector<TrainResult> results = train_group(runs, options);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  long long steps = 0;
+  int stopped = 0;
+  for (const auto& r : results) {
+    steps += r.total_steps;
+    stopped = std::max(stopped, r.stopped_by_signal);
+  }
+  if (stopped) {
+    std::cout << fmt::format("stopped by {}; every unfinished run checkpointed. Continue with the same command.\n",
+                             stopped == SIGINT ? "SIGINT" : "SIGTERM");
+    return 128 + stopped;
+  }
+  std::cout << fmt::format("done: {} runs, {} env steps in {:.1f} s\n", results.size(), steps, wall);
+  return 0;
+}
+
 struct TrainArgs {
   std::string resume_dir;
+  std::string seeds;
+  std::string group_file;
   std::string config_path;
   std::string preset_name;
   std::vector<std::string> overrides;
@@ -124,6 +208,24 @@ int run_train(const TrainArgs& args) {
   if (!args.resume_dir.empty() && (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty()))
     throw UsageError("--resume takes the run's own config: use --set for the keys that may change, not "
                      "--config, --preset or --out");
+  // A group: its file, or a directory with one (group.toml, from --seeds).
+  std::string group_file = args.group_file;
+  std::error_code ec;
+  if (!args.resume_dir.empty() && std::filesystem::exists(std::filesystem::path(args.resume_dir) / "group.toml", ec))
+    group_file = (std::filesystem::path(args.resume_dir) / "group.toml").string();
+  if (!group_file.empty()) {
+    if (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.seeds.empty() ||
+        args.seed >= 0)
+      throw UsageError("--group (and --resume of a group) take the runs' own configs: only --set and --device apply");
+    std::vector<GroupRun> runs = read_group_file(group_file);
+    for (auto& r : runs) {
+      for (const auto& o : args.overrides) apply_override(r.config, o);
+      if (!args.device.empty()) r.config.device = args.device;
+    }
+    return run_group_command(std::move(runs), group_file);
+  }
+  if (!args.seeds.empty() && (!args.resume_dir.empty() || args.seed >= 0))
+    throw UsageError("--seeds names every seed of the group: not with --seed or --resume");
   Config config = !args.resume_dir.empty() ? load_run_config(args.resume_dir)
                   : args.preset_name.empty() ? report_preset()
                                              : preset(args.preset_name);
@@ -150,6 +252,25 @@ int run_train(const TrainArgs& args) {
     return 0;
   }
 
+  if (!args.seeds.empty()) {
+    // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml.
+    const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds);
+    const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
+    create_run_directory(dir);
+    std::filesystem::create_directories(std::filesystem::path(dir) / "configs");
+    std::vector<GroupEntry> entries;
+    std::vector<GroupRun> runs;
+    for (auto seed : seeds) {
+      Config c = config;
+      c.seed = seed;
+      const GroupEntry e{fmt::format("seed{}", seed), fmt::format("configs/seed{}.toml", seed)};
+      write_file_atomically((std::filesystem::path(dir) / e.config).string(), to_toml(c));
+      entries.push_back(e);
+      runs.push_back({c, (std::filesystem::path(dir) / e.dir).string()});
+    }
+    write_group_file((std::filesystem::path(dir) / "group.toml").string(), entries);
+    return run_group_command(std::move(runs), dir + "/group.toml");
+  }
   const std::string run_dir =
       !args.resume_dir.empty() ? args.resume_dir : args.out.empty() ? default_run_dir(config) : args.out;
   TrainOptions options;
@@ -249,6 +370,9 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   train->add_option("--preset", args->preset_name, "base preset: report (default) or paper");
   train->add_option("--set", args->overrides, "override a key: --set gamma=0.99 (repeatable)");
   train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(kNonNegative);
+  train->add_option("--seeds", args->seeds,
+                    "train these seeds as one batched group (1-10, 1,3,5): OUT/seed<N>/, resumable with --resume OUT");
+  train->add_option("--group", args->group_file, "train the runs a group file lists as one batched group");
   train->add_option("--device", args->device, "cpu, cuda, cuda:N or auto (overrides the config's)");
   train->add_option("--out", args->out, "run directory (default runs/<env>_<noise>_seed<N>_<time>)");
   train->add_option("--render-every", args->render_every,

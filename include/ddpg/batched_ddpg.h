@@ -1,0 +1,106 @@
+#pragma once
+// K independent DDPG agents trained as one (the many-seeds path): the same
+// update as DDPG::update for every agent at once, each agent's networks a
+// slice of [K, ...] tensors, batched matrix products (baddbmm) instead of one
+// per agent, Adam with a step count per agent. On CUDA the update and acting
+// are captured once as CUDA graphs (cuda_graph.h) and replayed.
+//
+// Agents never mix: every tensor op works per agent (a slice of the K), the
+// summed loss differentiates into each agent's own gradient, and an agent
+// that is not updating this step (in its warm-up, or finished) is left exactly
+// as it was. Each agent is the experiment of its own seed: it starts from the
+// weights a single run of that seed builds, and copy_agent() / load_agent()
+// move it to and from an ordinary DDPG, whose checkpoints and files it uses.
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <torch/optim/adam.h>
+#include <torch/types.h>
+
+#include "ddpg/config.h"
+#include "ddpg/ddpg.h"
+#include "ddpg/networks.h"
+
+namespace ddpg {
+
+class GraphedCall;
+
+// Adam (torch::optim::Adam's formula: L2 weight decay into the gradient) on K
+// agents' parameters, all in one tensor p, element i belonging to agent
+// agent_of[i]: only the agents whose update [K] (bool) is true take a step,
+// each with its own step count in step [K] (float64, on the device, so that a
+// CUDA graph can capture it).
+void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp_avg, torch::Tensor& exp_avg_sq,
+                 torch::Tensor& step, const torch::Tensor& update, const torch::Tensor& agent_of,
+                 const torch::optim::AdamOptions& options);
+
+class BatchedDDPG {
+ public:
+  // One agent per config; they differ at most in what the update does not see
+  // (seed, noise, budgets). Agent k starts from the weights of a single run of configs[k].
+  BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
+              torch::Device device);
+  ~BatchedDDPG();
+  BatchedDDPG(const BatchedDDPG&) = delete;
+  BatchedDDPG& operator=(const BatchedDDPG&) = delete;
+
+  std::int64_t size() const { return k_; }
+  torch::Device device() const { return device_; }
+
+  // mu(s) of every agent for one observation each: observations [K, obs], actions [K, act], host memory.
+  void act(const float* observations, float* actions);
+
+  // Where agent k's minibatch goes before update(): N rows of s, a, r, s', terminal
+  // (ReplayBuffer::sample_rows), in host memory the device copies from.
+  float* minibatch_rows(std::int64_t k);
+  // One update of the agents whose `updating` is true, on their minibatches.
+  void update(const std::vector<bool>& updating);
+  // Agent k's means since its last take_update_stats().
+  UpdateStats take_update_stats(std::int64_t k);
+
+  // Agent k into an ordinary agent (networks, optimizers' state, running sums) and back.
+  void copy_agent(std::int64_t k, DDPG& to) const;
+  void load_agent(std::int64_t k, const DDPG& from);
+
+  std::int64_t batch_row_size() const { return 2 * obs_ + act_ + 2; }
+
+ private:
+  struct Layer {
+    std::int64_t in, out;
+    Activation activation;
+  };
+  struct Net {
+    std::vector<Layer> layers;
+    int join = -1;
+    torch::Tensor flat;               // every agent's parameters, layer by layer (make_net)
+    std::vector<torch::Tensor> W, b;  // per layer: blocks of flat, [K, out, in] and [K, out]
+    torch::Tensor agent_of;           // the agent of each element of flat
+    torch::Tensor grad;               // like flat; W's and b's .grad are its blocks (trained networks)
+    torch::Tensor exp_avg, exp_avg_sq, step;  // Adam's state, step [K] (trained networks)
+    torch::optim::AdamOptions options{1e-3};
+  };
+  Net make_net(const LayerStack& stack, bool trained) const;
+  torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
+  void update_on_device();  // the update itself, on batch_ and updating_
+  void act_on_device();
+  // Agent k's slice of a network, as one parameter tensor per module parameter (layers() order).
+  static void copy_slice(const Net& net, std::int64_t k, torch::nn::Module& to);
+  static void load_slice(Net& net, std::int64_t k, const torch::nn::Module& from);
+  torch::Tensor agent_block(const Net& net, const torch::Tensor& flat, std::int64_t k, std::size_t param) const;
+
+  std::int64_t k_, obs_, act_, batch_size_;
+  torch::Device device_;
+  double gamma_, tau_;
+  bool mask_terminals_;
+  Net actor_, critic_, actor_target_, critic_target_;
+  // The update's and acting's inputs and outputs: fixed device tensors (a CUDA graph reads and writes
+  // fixed addresses) with pinned host copies.
+  torch::Tensor batch_, updating_, obs_in_, actions_out_;  // updating_ [K] bool
+  torch::Tensor batch_host_, updating_host_, obs_host_, actions_host_;
+  torch::Tensor sum_critic_loss_, sum_actor_loss_, sum_q_;  // [K] running sums, on the device
+  std::vector<std::int64_t> counts_;                         // updates per agent since its stats were taken
+  std::unique_ptr<GraphedCall> update_call_, act_call_;
+};
+
+}  // namespace ddpg

@@ -1,0 +1,183 @@
+// BatchedDDPG (K agents as one) against DDPG's reference update, on the CPU.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "ddpg/batched_ddpg.h"
+#include "ddpg/ddpg.h"
+#include "ddpg/seeding.h"
+
+namespace ddpg {
+namespace {
+
+constexpr double kU = 0x1.0p-24;  // float32 unit roundoff
+
+torch::Tensor flat(const torch::nn::Module& m) {
+  std::vector<torch::Tensor> parts;
+  for (const auto& p : m.parameters()) parts.push_back(p.detach().to(torch::kFloat64).reshape(-1));
+  return torch::cat(parts);
+}
+
+std::vector<torch::Tensor> nets(const DDPG& a) {
+  return {flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
+}
+
+// One random minibatch per agent and update: rows s, a, r, s', terminal.
+std::vector<Batch> batches(int count, int n, int obs, int act, std::uint64_t seed) {
+  torch::manual_seed(seed);
+  std::vector<Batch> out;
+  for (int i = 0; i < count; ++i)
+    out.push_back({torch::randn({n, obs}), torch::rand({n, act}) * 2 - 1, -torch::rand({n, 1}) * 10,
+                   torch::randn({n, obs}), (torch::rand({n, 1}) < 0.1).to(torch::kFloat32)});
+  return out;
+}
+
+void put_rows(const Batch& b, float* rows) {
+  const auto packed = torch::cat({b.states, b.actions, b.rewards, b.next_states, b.terminals}, 1).contiguous();
+  std::copy_n(packed.data_ptr<float>(), packed.numel(), rows);
+}
+
+Config config_with_seed(std::uint64_t seed) {
+  Config c;
+  c.seed = seed;
+  c.engine = "reference";
+  return c;
+}
+
+// A single run's agent, built as the trainer builds it (its seed's init stream).
+std::unique_ptr<DDPG> single_agent(const Config& c, int obs, int act) {
+  torch::manual_seed(derive_seed(c.seed, kTorchInit));
+  return std::make_unique<DDPG>(c, obs, act, torch::kCPU);
+}
+
+TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
+  // Three agents of 50 parameters: agent 1 steps twice, agent 0 once, agent 2 never.
+  const torch::optim::AdamOptions o = torch::optim::AdamOptions(1e-2).weight_decay(0.01);
+  torch::manual_seed(1);
+  const auto start = torch::randn({3, 50});
+  auto p = start.clone().reshape(-1), m = torch::zeros({150}), v = torch::zeros({150});
+  auto step = torch::zeros({3}, torch::kFloat64);
+  const auto agent_of = torch::arange(3, torch::kInt64).repeat_interleave(50);
+  const std::vector<std::vector<bool>> rounds = {{true, true, false}, {false, true, false}};
+  std::vector<torch::Tensor> grads;
+  for (const auto& r : rounds) {
+    const auto g = torch::randn({150});
+    grads.push_back(g);
+    masked_adam(p, g, m, v, step, torch::tensor(std::vector<int>{r[0], r[1], r[2]}).to(torch::kBool), agent_of, o);
+  }
+  EXPECT_TRUE(torch::equal(step, torch::tensor({1.0, 2.0, 0.0}, torch::kFloat64)));
+  for (int k = 0; k < 3; ++k) {
+    auto q = start[k].clone().requires_grad_(true);
+    torch::optim::Adam adam({q}, o);
+    for (std::size_t i = 0; i < rounds.size(); ++i) {
+      if (!rounds[i][static_cast<std::size_t>(k)]) continue;
+      q.mutable_grad() = grads[i].view({3, 50})[k].clone();
+      adam.step();
+    }
+    const auto ours = p.view({3, 50})[k];
+    if (k == 2) EXPECT_TRUE(torch::equal(ours, start[2])) << "an agent that never updated moved";
+    else EXPECT_TRUE(torch::allclose(ours, q.detach(), 1e-6, 1e-7)) << "agent " << k;
+  }
+}
+
+// K = 1 trains like DDPG's reference update on the same minibatches, within the
+// whole-agent budget of tests/cpu_engine_test.cpp (0.25% of how far training
+// moved each network over 10 updates, plus the in-place updates' rounding).
+TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
+  for (const bool paper : {false, true}) {
+    SCOPED_TRACE(paper ? "paper preset" : "report preset");
+    Config c = paper ? paper_preset() : Config{};
+    c.engine = "reference";
+    c.seed = 4;
+    c.batch_size = 64;
+    const int obs = 3, act = paper ? 2 : 1, updates = 10;
+    auto reference = single_agent(c, obs, act);
+    BatchedDDPG batched({c}, obs, act, torch::kCPU);
+    auto copy = single_agent(c, obs, act);
+    batched.copy_agent(0, *copy);
+    const auto start = nets(*reference);
+    for (int i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*copy)[static_cast<std::size_t>(i)], start[static_cast<std::size_t>(i)]))
+        << "agent 0 does not start from its seed's weights";
+    for (const auto& b : batches(updates, c.batch_size, obs, act, 11)) {
+      reference->update(b);
+      put_rows(b, batched.minibatch_rows(0));
+      batched.update({true});
+      const UpdateStats r = reference->take_update_stats(), s = batched.take_update_stats(0);
+      EXPECT_EQ(s.updates, 1);
+      EXPECT_NEAR(s.critic_loss, r.critic_loss, 1e-4 * (1 + std::abs(r.critic_loss)));
+      EXPECT_NEAR(s.actor_loss, r.actor_loss, 1e-4 * (1 + std::abs(r.actor_loss)));
+      EXPECT_NEAR(s.mean_q, r.mean_q, 1e-4 * (1 + std::abs(r.mean_q)));
+    }
+    batched.copy_agent(0, *copy);
+    const auto after = nets(*copy), ref = nets(*reference);
+    for (std::size_t i = 0; i < 4; ++i) {
+      const double apart = (after[i] - ref[i]).norm().item<double>();
+      const double moved = (ref[i] - start[i]).norm().item<double>();
+      EXPECT_LE(apart, 2.5e-3 * moved + 6 * updates * kU * ref[i].norm().item<double>()) << "network " << i;
+    }
+    EXPECT_EQ(adam_state(*copy->critic_optimizer, copy->critic->linear1->weight).step(), updates);
+  }
+}
+
+// A seed's agent is the same, bit for bit, alone or beside others, and an agent
+// that does not update this step keeps everything as it was.
+TEST(BatchedDDPG, AgentsNeverMix) {
+  const int obs = 3, act = 1;
+  const std::vector<Config> three = {config_with_seed(1), config_with_seed(2), config_with_seed(3)};
+  BatchedDDPG group(three, obs, act, torch::kCPU);
+  BatchedDDPG alone({config_with_seed(2)}, obs, act, torch::kCPU);
+  const auto data = batches(3 * 6, three[0].batch_size, obs, act, 12);
+  for (int u = 0; u < 6; ++u) {
+    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], group.minibatch_rows(k));
+    put_rows(data[static_cast<std::size_t>(3 * u + 1)], alone.minibatch_rows(0));
+    group.update({u % 2 == 0, true, false});  // agent 0 every other step, agent 2 never
+    alone.update({true});
+  }
+  auto a = single_agent(config_with_seed(2), obs, act), b = single_agent(config_with_seed(2), obs, act);
+  group.copy_agent(1, *a);
+  alone.copy_agent(0, *b);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*a)[i], nets(*b)[i])) << "network " << i;
+  EXPECT_EQ(group.take_update_stats(1).critic_loss, alone.take_update_stats(0).critic_loss);
+  // Agent 2 never updated: still its seed's initial agent, Adam untouched.
+  auto start = single_agent(config_with_seed(3), obs, act), now = single_agent(config_with_seed(3), obs, act);
+  group.copy_agent(2, *now);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*now)[i], nets(*start)[i]));
+  EXPECT_EQ(adam_state(*now->actor_optimizer, now->actor->linear1->weight).step(), 0);
+  EXPECT_EQ(group.take_update_stats(2).updates, 0);
+  auto zero = single_agent(config_with_seed(1), obs, act);
+  group.copy_agent(0, *zero);
+  EXPECT_EQ(adam_state(*zero->critic_optimizer, zero->critic->linear2->bias).step(), 3);
+}
+
+TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {
+  const int obs = 2, act = 1;
+  Config c = config_with_seed(5);
+  c.env = "MountainCarContinuous-v0";
+  BatchedDDPG group({c, config_with_seed(6)}, obs, act, torch::kCPU);
+  for (const auto& b : batches(2, c.batch_size, obs, act, 13)) {
+    put_rows(b, group.minibatch_rows(0));
+    put_rows(b, group.minibatch_rows(1));
+    group.update({true, true});
+  }
+  auto out = single_agent(c, obs, act);
+  group.copy_agent(0, *out);
+  // Into agent 1's place, then out again: everything the checkpoint holds comes back.
+  group.load_agent(1, *out);
+  auto back = single_agent(config_with_seed(7), obs, act);
+  group.copy_agent(1, *back);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*back)[i], nets(*out)[i]));
+  for (const auto* p : {&back->critic->linear1->weight, &back->critic->linear3->bias}) {
+    const auto& s = adam_state(*back->critic_optimizer, *p);
+    const auto& t = adam_state(*out->critic_optimizer, p == &back->critic->linear1->weight ? out->critic->linear1->weight
+                                                                                         : out->critic->linear3->bias);
+    EXPECT_EQ(s.step(), 2);
+    EXPECT_TRUE(torch::equal(s.exp_avg(), t.exp_avg()));
+    EXPECT_TRUE(torch::equal(s.exp_avg_sq(), t.exp_avg_sq()));
+  }
+  EXPECT_EQ(back->update_sums().count, 2);
+  EXPECT_EQ(back->update_sums().critic_loss.item<float>(), out->update_sums().critic_loss.item<float>());
+}
+
+}  // namespace
+}  // namespace ddpg

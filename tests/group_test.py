@@ -1,0 +1,139 @@
+"""Many seeds as one batched group (`ddpg train --seeds`, `--group`), on the CPU: ordinary run
+directories that every other command reads, a seed's results independent of its group, runs that
+finish early, and a group killed at any moment resuming to the same bytes."""
+import filecmp
+import shutil
+import os
+import random
+import signal
+import subprocess
+import time
+import unittest
+
+import harness
+
+SHORT = ["--set", "episodes=3", "--set", "test_every=1", "--set", "test_episodes=2", "--set", "checkpoint_every=1"]
+
+
+def rows_without_wall(path):
+    with open(path) as f:
+        return [",".join(line.rstrip("\n").split(",")[:9]) for line in f]
+
+
+def same_run(test, a, b):
+    test.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")), rows_without_wall(os.path.join(b, "episodes.csv")))
+    for name in ["eval.csv", "agent.pt", "actor.pt"]:
+        test.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), f"{name}: {a} vs {b}")
+
+
+class Group(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.group = harness.tmp("group")
+        cls.first = harness.ddpg("train", "--seeds", "1-3", *SHORT, "--out", cls.group, check=True)
+        cls.alone = harness.tmp("alone")
+        harness.ddpg("train", "--seeds", "2", *SHORT, "--out", cls.alone, check=True)
+
+    def test_every_seed_is_an_ordinary_run_directory(self):
+        self.assertIn("3 runs as one batched group on cpu", self.first.stdout)
+        for seed in (1, 2, 3):
+            run = os.path.join(self.group, f"seed{seed}")
+            for name in ["config.toml", "episodes.csv", "eval.csv", "agent.pt", "actor.pt", "summary.json"]:
+                self.assertGreater(os.path.getsize(os.path.join(run, name)), 0, name)
+            self.assertIn(f"seed = {seed}\n", open(os.path.join(run, "config.toml")).read())
+            with open(os.path.join(run, "episodes.csv")) as f:
+                self.assertEqual(len(f.readlines()), 1 + 3)
+        # eval, export and a lone --resume (of a copy) read it like any run.
+        run = harness.tmp("lone-seed1")
+        shutil.copytree(os.path.join(self.group, "seed1"), run)
+        r = harness.ddpg("eval", "--policy", os.path.join(run, "actor.pt"), "--episodes", "2", check=True)
+        self.assertIn("Pendulum-v1", r.stdout)
+        harness.ddpg("export", "--run", run, "--out", os.path.join(harness.ARGS.tmp, "exported.pt"), check=True)
+        r = harness.ddpg("train", "--resume", run, "--set", "episodes=4", check=True)
+        with open(os.path.join(run, "episodes.csv")) as f:
+            self.assertEqual(len(f.readlines()), 1 + 4)
+
+    def test_a_seed_is_the_same_alone_and_in_a_group(self):
+        same_run(self, os.path.join(self.group, "seed2"), os.path.join(self.alone, "seed2"))
+
+    def test_a_finished_group_resumes_to_nothing(self):
+        r = harness.ddpg("train", "--resume", self.alone, check=True)
+        self.assertIn("done: 1 runs", r.stdout)
+        same_run(self, os.path.join(self.group, "seed2"), os.path.join(self.alone, "seed2"))
+
+    def test_runs_that_finish_early_leave_the_others_going(self):
+        # Two MountainCar runs in one group file, one with a third of the other's budget.
+        out = harness.tmp("early")
+        os.makedirs(os.path.join(out, "configs"))
+        for name, episodes in [("short", 1), ("long", 3)]:
+            text = harness.ddpg("train", "--set", "env=MountainCarContinuous-v0", "--set", f"episodes={episodes}",
+                                "--set", "test_episodes=1", "--set", "warmup_episodes=1", "--seed", "4",
+                                "--print-config", check=True).stdout
+            open(os.path.join(out, "configs", f"{name}.toml"), "w").write(text)
+        open(os.path.join(out, "group.toml"), "w").write(
+            '[[run]]\ndir = "short"\nconfig = "configs/short.toml"\n[[run]]\ndir = "long"\nconfig = "configs/long.toml"\n')
+        r = harness.ddpg("train", "--group", os.path.join(out, "group.toml"), check=True)
+        self.assertLess(r.stdout.index("finished " + os.path.join(out, "short")),
+                        r.stdout.index("finished " + os.path.join(out, "long")))
+        for name, episodes in [("short", 1), ("long", 3)]:
+            with open(os.path.join(out, name, "episodes.csv")) as f:
+                self.assertEqual(len(f.readlines()), 1 + episodes)
+        # The short run is what it is alone.
+        alone = harness.tmp("short-alone")
+        os.makedirs(os.path.join(alone, "configs"))
+        os.link(os.path.join(out, "configs", "short.toml"), os.path.join(alone, "configs", "short.toml"))
+        open(os.path.join(alone, "group.toml"), "w").write('[[run]]\ndir = "short"\nconfig = "configs/short.toml"\n')
+        harness.ddpg("train", "--group", os.path.join(alone, "group.toml"), check=True)
+        same_run(self, os.path.join(out, "short"), os.path.join(alone, "short"))
+
+    def test_a_killed_group_resumes_to_the_same_bytes(self):
+        rng = random.Random(3)
+        for trial in range(2):
+            out = harness.tmp(f"killed{trial}")
+            p = subprocess.Popen([harness.ARGS.ddpg, "train", "--seeds", "1-3", *SHORT, "--out", out],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            first = os.path.join(out, "seed3", "checkpoints", "checkpoint-000000000600.pt.json")
+            t0 = time.time()
+            while not os.path.exists(first):
+                self.assertIsNone(p.poll(), "the group ended before its first checkpoint")
+                self.assertLess(time.time() - t0, 120)
+                time.sleep(0.02)
+            time.sleep(rng.uniform(0.0, 1.0))
+            p.kill()
+            p.wait()
+            self.assertEqual(p.returncode, -signal.SIGKILL, "the group finished before the kill")
+            harness.ddpg("train", "--resume", out, check=True)
+            for seed in (1, 2, 3):
+                same_run(self, os.path.join(self.group, f"seed{seed}"), os.path.join(out, f"seed{seed}"))
+
+    def test_sigterm_checkpoints_every_run(self):
+        out = harness.tmp("stopped")
+        p = subprocess.Popen([harness.ARGS.ddpg, "train", "--seeds", "1-3", *SHORT, "--out", out],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        first = os.path.join(out, "seed1", "checkpoints", "checkpoint-000000000600.pt.json")
+        while not os.path.exists(first):
+            self.assertIsNone(p.poll())
+            time.sleep(0.02)
+        p.send_signal(signal.SIGTERM)
+        stdout, _ = p.communicate(timeout=60)
+        self.assertEqual(p.returncode, 143, stdout)
+        self.assertIn("Continue with the same command", stdout)
+        harness.ddpg("train", "--resume", out, check=True)
+        for seed in (1, 2, 3):
+            same_run(self, os.path.join(self.group, f"seed{seed}"), os.path.join(out, f"seed{seed}"))
+
+    def test_bad_input(self):
+        out = ["--out", harness.tmp("bad")]
+        cases = [(["--seeds", "3-1", *out], "runs backwards"), (["--seeds", "1,x", *out], "is not a list"),
+                 (["--seeds", "1,1", *out], "listed twice"), (["--seeds", "1-2", "--seed", "3"], "not with --seed"),
+                 (["--group", os.path.join(harness.ARGS.tmp, "none.toml")], "group file"),
+                 (["--group", os.path.join(harness.ARGS.tmp, "none.toml"), *out], "only --set and --device apply")]
+        for args, needle in cases:
+            r = harness.ddpg("train", *args)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn(needle, r.stderr)
+            self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+
+
+if __name__ == "__main__":
+    harness.main()
