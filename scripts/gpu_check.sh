@@ -1,25 +1,72 @@
 #!/usr/bin/env bash
-# The CUDA check of BENCHMARKS.md, run on the GPU machine (device tool) with
-# .deps carried (scripts/stage_deps.sh): build against the machine's PyTorch
-# LibTorch, run the test suite with CUDA visible, train a short Pendulum run
-# on cuda and on cpu, and time both side by side. Logs go to $OUT.
+# The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
+#   bash scripts/gpu_check.sh [build] [test] [bench] [study] [study50] [all]   (all: build test bench)
+# build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
+# test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
+# bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
+#          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
+# study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
+# study50: studies/report50.toml (200 runs), timed
+# Logs and results go to $OUT (gpu_check.log, study CSVs as tarballs).
 set -uo pipefail
 OUT="${OUT:-/tmp/gpu-check}"
 mkdir -p "$OUT"
-exec > >(tee "$OUT/gpu_check.log") 2>&1
-nvidia-smi -L
-python3 -c 'import torch; print("torch", torch.__version__, "cuda", torch.version.cuda, torch.cuda.is_available())'
+exec > >(tee -a "$OUT/gpu_check.log") 2>&1
+cd "$(dirname "$0")/.."
+phases=" $* "
+[ "$phases" = "  " ] && phases=" all "
+want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study*) ]]; }
+stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
+
+mkdir -p .deps/openblas/lib
+[ -e .deps/openblas/lib/libopenblas.so.0 ] || tar -xJf .deps/openblas/openblas-libs.tar.xz -C .deps/openblas/lib
+export LD_LIBRARY_PATH="$PWD/.deps/openblas/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export TORCH_CUDA_ARCH_LIST="9.0"
-prefix=$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')
-time cmake -S . -B build-cuda -G Ninja -DCMAKE_PREFIX_PATH="$prefix" -DDDPG_PYTHON="$(command -v python3)" \
-  2>&1 | grep -E "ddpg:|Error|error|Warning" || true
-time cmake --build build-cuda -j 16 -- -k 0 2>&1 | grep -E "error|FAILED" | head -40
-build-cuda/ddpg --version
-(cd build-cuda && ctest --output-on-failure -j 8 2>&1 | tail -25)
-for dev in cuda cpu; do
-  build-cuda/ddpg train --device $dev --set episodes=10 --seed 1 --out "/tmp/pendulum_$dev" | tail -2
-  build-cuda/ddpg eval --device $dev --policy "/tmp/pendulum_$dev/actor.pt" --episodes 3 | tail -4
-done
-for dev in cpu cuda; do
-  build-cuda/ddpg bench --device $dev --seconds 1 --episodes 3 | tee "$OUT/bench_$dev.md"
-done
+DDPG=build-cuda/ddpg
+
+if want build; then
+  stamp build
+  nvidia-smi -L
+  python3 -c 'import torch; print("torch", torch.__version__, "cuda", torch.version.cuda, torch.cuda.is_available())'
+  grep -m1 "model name" /proc/cpuinfo; grep -o -m1 "avx512f" /proc/cpuinfo || echo "no avx512f"
+  prefix=$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')
+  cmake -S . -B build-cuda -G Ninja -DCMAKE_PREFIX_PATH="$prefix" -DDDPG_PYTHON="$(command -v python3)" \
+    2>&1 | grep -E "ddpg:|Error|error|Warning" || true
+  time cmake --build build-cuda -j 16 -- -k 0 2>&1 | grep -E "error|FAILED|warning: " | head -40
+  $DDPG --version
+fi
+
+if want test; then
+  stamp test
+  (cd build-cuda && ctest --output-on-failure -j 12 2>&1 | tail -30)
+  build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:CpuEngine.RunsOnThisBuild*' 2>&1 | grep -E "OK|FAILED|agree|differ|SKIPPED"
+fi
+
+if want bench; then
+  stamp bench
+  $DDPG bench --device cpu --seconds 1 --episodes 5 | tee "$OUT/bench_cpu.md"
+  $DDPG bench --device cuda --seconds 1 --episodes 5 | tee "$OUT/bench_cuda.md"
+  stamp "one seed end to end, report preset, 30 episodes: cuda (graphs), then one cpu core (engine)"
+  for dev in cuda cpu; do
+    rm -rf /tmp/one-$dev
+    $DDPG train --device $dev --seed 1 --set episodes=30 --set test_episodes=0 --out /tmp/one-$dev | tail -1
+  done
+  stamp "K seeds as one group on cuda, report preset, 10 episodes (+2 warm-up) each"
+  for k in 1 10 40 200; do
+    rm -rf /tmp/group-$k
+    /usr/bin/time -f "K=$k wall %e s" $DDPG train --seeds 1-$k --device cuda --set episodes=10 --set test_episodes=0 \
+      --set checkpoint_every=0 --out /tmp/group-$k | tail -1
+  done
+fi
+
+study() {  # name, study file
+  stamp "study $1 on cuda"
+  rm -rf "/tmp/$1"
+  /usr/bin/time -f "study $1 wall %e s" $DDPG study --config "$2" --out "/tmp/$1" --device cuda --no-figures | tail -25
+  (cd /tmp && find "$1" -name "*.csv" -o -name "*.json" -o -name "*.md" -o -name "*.toml" -o -name "*.log" |
+     tar -czf "$OUT/$1.tar.gz" -T -)
+  ls -la "$OUT/$1.tar.gz"
+}
+want study && study study10 studies/report.toml
+want study50 && study study50 studies/report50.toml
+stamp done

@@ -57,7 +57,7 @@ torch::Tensor activate(const torch::Tensor& y, Activation a) {
 }  // namespace
 
 BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-                         torch::Device device)
+                         torch::Device device, bool cuda_graphs)
     : k_(static_cast<std::int64_t>(configs.size())),
       obs_(observation_size),
       act_(action_size),
@@ -101,11 +101,14 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   sum_actor_loss_ = torch::zeros({k_}, f);
   sum_q_ = torch::zeros({k_}, f);
   counts_.assign(static_cast<std::size_t>(k_), 0);
-  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(); }, device_);
-  act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); }, device_);
+  const torch::Device graphs = cuda_graphs ? device_ : torch::Device(torch::kCPU);  // on the CPU a call just runs
+  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(); }, graphs);
+  act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); }, graphs);
 }
 
 BatchedDDPG::~BatchedDDPG() = default;
+
+bool BatchedDDPG::update_captured() const { return update_call_->captured(); }
 
 BatchedDDPG::Net BatchedDDPG::make_net(const LayerStack& stack, bool trained) const {
   Net net;

@@ -11,6 +11,7 @@
 #include <ATen/record_function.h>
 #include <torch/torch.h>
 
+#include "ddpg/batched_ddpg.h"
 #include "ddpg/build_info.h"
 #include "ddpg/cpu_engine.h"
 #include "ddpg/ddpg.h"
@@ -142,6 +143,26 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       }, device);
       rows.push_back({"actor forward after a weight change" + path.suffix, tu * 1e6, "us",
                       "as in training (one update per action); " + path_note(path)});
+    }
+
+    // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay.
+    if (&path == &paths.front() && (device.is_cuda() || o.batched)) {
+      for (auto [k, batch] : std::vector<std::pair<int, int>>{{1, 64}, {1, 256}, {10, 256}, {40, 256}, {200, 256}}) {
+        std::vector<Config> configs(static_cast<std::size_t>(k), report_preset());
+        for (int i = 0; i < k; ++i) configs[static_cast<std::size_t>(i)].seed = static_cast<std::uint64_t>(i + 1);
+        for (auto& cf : configs) cf.batch_size = batch;
+        BatchedDDPG agents(configs, 3, 1, device);
+        Rng rng(2);
+        for (int i = 0; i < k; ++i) {
+          float* rows = agents.minibatch_rows(i);
+          for (std::int64_t j = 0; j < batch * agents.batch_row_size(); ++j) rows[j] = static_cast<float>(rng.uniform(-1, 1));
+        }
+        const std::vector<bool> all(static_cast<std::size_t>(k), true);
+        const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
+        rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
+                        fmt::format("BatchedDDPG{}; {:.1f} us per agent", device.is_cuda() ? ", CUDA graph replay" : "",
+                                    t * 1e6 / k)});
+      }
     }
 
     if (o.end_to_end) {

@@ -12,14 +12,17 @@
 #include <memory>
 
 #include <fmt/format.h>
+#include <torch/cuda.h>
 
 #include "ddpg/checkpoint.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/errors.h"
+#include "ddpg/group_file.h"
 #include "ddpg/process.h"
 #include "ddpg/run_directory.h"
 #include "ddpg/run_files.h"
 #include "ddpg/study.h"
+#include "ddpg/trainer.h"
 
 namespace ddpg {
 namespace {
@@ -127,13 +130,76 @@ std::string outcome(const fs::path& dir) {
   }
 }
 
-// A task's training process while it runs.
+// What one training process does: one run, or a batched group of runs.
+struct Unit {
+  std::string name;
+  std::vector<Task*> tasks;
+  std::vector<std::string> args;  // of `ddpg train`
+  std::string log;
+  long long remaining() const {
+    long long n = 0;
+    for (const auto* t : tasks) n += t->expected - t->steps_at_start;
+    return n;
+  }
+};
+
+// A unit's training process while it runs.
 struct Running {
-  Task* task;
+  Unit* unit;
   std::unique_ptr<ChildProcess> process;
   Clock::time_point started = Clock::now();
   bool asked_to_stop = false;
 };
+
+// Batched groups: the unfinished runs, grouped by what their update shares,
+// each group's configs (with its device) and group file written into the study.
+std::vector<Unit> group_units(const Study& study, std::vector<Task*>& todo, const fs::path& out,
+                              const StudyOptions& options) {
+  std::vector<std::string> keys;
+  std::vector<std::vector<Task*>> groups;
+  for (Task* t : todo) {
+    Config c = t->run->config;
+    c.device = "group";  // assigned below
+    const std::string key = group_key(c);
+    const auto it = std::find(keys.begin(), keys.end(), key);
+    if (it == keys.end()) {
+      keys.push_back(key);
+      groups.push_back({t});
+    } else {
+      groups[static_cast<std::size_t>(it - keys.begin())].push_back(t);
+    }
+  }
+  int gpus = 1;
+  if (options.device == "cuda") {
+    gpus = static_cast<int>(torch::cuda::device_count());
+    if (gpus < 1) throw UsageError("study --device cuda: no CUDA device is visible");
+  }
+  std::error_code ec;
+  fs::create_directories(out / "groups", ec);
+  std::vector<Unit> units;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    Unit u;
+    const Config& first = groups[g].front()->run->config;
+    u.name = fmt::format("group{}_{}", g, first.env);
+    const std::string device = options.device == "cuda" ? fmt::format("cuda:{}", g % static_cast<std::size_t>(gpus))
+                                                        : options.device;
+    std::vector<GroupEntry> entries;
+    for (Task* t : groups[g]) {
+      Config c = t->run->config;
+      c.device = device;
+      const std::string config = "configs/" + file_stem(study, *t) + ".toml";
+      write_file_atomically((out / config).string(), to_toml(c));
+      entries.push_back({"../" + t->run->dir, "../" + config});
+      u.tasks.push_back(t);
+    }
+    const std::string file = (out / "groups" / (u.name + ".toml")).string();
+    write_group_file(file, entries);
+    u.args = {"train", "--group", file};
+    u.log = (out / "logs" / (u.name + ".log")).string();
+    units.push_back(std::move(u));
+  }
+  return units;
+}
 
 }  // namespace
 
@@ -148,24 +214,32 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
   std::vector<Task> tasks;
   for (const auto& run : study.runs) tasks.push_back(plan(run, out));
   write_file_atomically((out / "study.toml").string(), study.text);
-  // Longest runs first: with N at a time, the last ones to finish are short.
-  std::vector<Task*> queue;
+  std::vector<Task*> todo;
   for (auto& t : tasks)
-    if (t.state != RunState::kDone) queue.push_back(&t);
-  std::stable_sort(queue.begin(), queue.end(), [](const Task* a, const Task* b) {
-    return a->expected - a->steps_at_start > b->expected - b->steps_at_start;
-  });
+    if (t.state != RunState::kDone) todo.push_back(&t);
+  auto log_path = [&](const Task& t) { return (out / "logs" / (file_stem(study, t) + ".log")).string(); };
+  std::vector<Unit> units;
+  if (options.batched || options.device != "cpu") {
+    units = group_units(study, todo, out, options);
+  } else {
+    for (Task* t : todo) units.push_back({run_name(study, *t), {t}, {}, log_path(*t)});
+  }
+  // Longest first: with N at a time, the last ones to finish are short.
+  std::vector<Unit*> queue;
+  for (auto& u : units) queue.push_back(&u);
+  std::stable_sort(queue.begin(), queue.end(), [](const Unit* a, const Unit* b) { return a->remaining() > b->remaining(); });
 
   StudyProgress progress;
-  progress.done = static_cast<int>(tasks.size() - queue.size());
-  std::cout << fmt::format("study '{}': {} arms x {} seeds = {} runs in {}; {} finished already, {} to run, {} at a time\n",
+  progress.done = static_cast<int>(tasks.size() - todo.size());
+  std::cout << fmt::format("study '{}': {} arms x {} seeds = {} runs in {}; {} finished already, {} to run, {} at a time{}\n",
                            study.name, study.arms.size(), study.seeds.size(), tasks.size(), options.out, progress.done,
-                           queue.size(), options.jobs)
+                           todo.size(), options.jobs,
+                           units.size() == todo.size() ? std::string()
+                                                       : fmt::format(" ({} batched groups on {})", units.size(), options.device))
             << std::flush;
 
   const auto t0 = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
-  auto log_path = [&](const Task& t) { return (out / "logs" / (file_stem(study, t) + ".log")).string(); };
   std::vector<Running> running;
   std::vector<const Task*> ended;  // finished or failed in this invocation
   std::size_t next = 0;
@@ -176,12 +250,17 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
       done_now += std::max(0LL, now - t.steps_at_start);
     };
     for (const auto* t : ended) count(*t, t->expected);
-    for (const auto& r : running) count(*r.task, recorded_steps(out / r.task->run->dir));
-    for (std::size_t i = next; i < queue.size(); ++i) count(*queue[i], queue[i]->steps_at_start);
+    for (const auto& r : running)
+      for (const auto* t : r.unit->tasks) count(*t, recorded_steps(out / t->run->dir));
+    for (std::size_t i = next; i < queue.size(); ++i)
+      for (const auto* t : queue[i]->tasks) count(*t, t->steps_at_start);
     const double rate = static_cast<double>(done_now) / std::max(elapsed(), 1e-9);
+    std::size_t runs_running = 0, runs_left = 0;
+    for (const auto& r : running) runs_running += r.unit->tasks.size();
+    for (std::size_t i = next; i < queue.size(); ++i) runs_left += queue[i]->tasks.size();
     const std::string line =
-        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress.done, running.size(),
-                    queue.size() - next, progress.failed ? fmt::format(", {} FAILED", progress.failed) : "",
+        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress.done, runs_running, runs_left,
+                    progress.failed ? fmt::format(", {} FAILED", progress.failed) : "",
                     duration_text(elapsed()), done_now > 0 ? duration_text(static_cast<double>(remaining) / rate) : "?");
     if (options.interactive) std::cout << '\r' << line << "\033[K" << (newline ? "\n" : "") << std::flush;
     else std::cout << line << std::endl;
@@ -200,14 +279,19 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
         }
     }
     while (!stopping() && next < queue.size() && static_cast<int>(running.size()) < options.jobs) {
-      Task& t = *queue[next++];
+      Unit& u = *queue[next++];
       std::vector<std::string> argv = {options.program};
-      for (auto& a : train_args(study, t, out)) argv.push_back(std::move(a));
-      // Its own process group: a Ctrl-C reaches the study, which then asks each run to stop.
-      // If the study dies, the run checkpoints and stops instead of running on unsupervised.
-      running.push_back({&t, std::make_unique<ChildProcess>(argv, SpawnOptions{log_path(t), true, true, false})});
-      if (!options.interactive)
-        std::cout << fmt::format("{} {}\n", t.state == RunState::kResume ? "resume" : "start", run_name(study, t));
+      if (u.args.empty()) u.args = train_args(study, *u.tasks.front(), out);  // a run of its own
+      argv.insert(argv.end(), u.args.begin(), u.args.end());
+      // Its own process group: a Ctrl-C reaches the study, which then asks each process to stop.
+      // If the study dies, training checkpoints and stops instead of running on unsupervised.
+      running.push_back({&u, std::make_unique<ChildProcess>(argv, SpawnOptions{u.log, true, true, false})});
+      if (!options.interactive) {
+        if (u.tasks.size() == 1)
+          std::cout << fmt::format("{} {}\n", u.tasks.front()->state == RunState::kResume ? "resume" : "start", u.name);
+        else
+          std::cout << fmt::format("start {}: {} runs as one batched group\n", u.name, u.tasks.size());
+      }
     }
     if (running.empty()) break;
 
@@ -217,20 +301,22 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
     const auto exited = wait_for_children(children, std::max(wait, std::chrono::milliseconds(0)), options.wake_fd);
     for (auto* child : exited) {
       const auto it = std::find_if(running.begin(), running.end(), [&](const Running& r) { return r.process.get() == child; });
-      const Task& t = *it->task;
+      const Unit& u = *it->unit;
       const int code = *child->exit_code();
       const double took = std::chrono::duration<double>(Clock::now() - it->started).count();
       if (code == 0) {
-        ++progress.done;
-        ended.push_back(&t);
-        if (options.interactive) std::cout << "\r\033[K";
-        std::cout << fmt::format("finished {} in {}: {}\n", run_name(study, t), duration_text(took), outcome(out / t.run->dir));
+        for (const Task* t : u.tasks) {
+          ++progress.done;
+          ended.push_back(t);
+          if (options.interactive) std::cout << "\r\033[K";
+          std::cout << fmt::format("finished {} in {}: {}\n", run_name(study, *t), duration_text(took),
+                                   outcome(out / t->run->dir));
+        }
       } else if (!(it->asked_to_stop && (code == 130 || code == 143))) {  // else checkpointed: the next invocation resumes it
-        ++progress.failed;
-        ended.push_back(&t);
+        progress.failed += static_cast<int>(u.tasks.size());
+        for (const Task* t : u.tasks) ended.push_back(t);
         if (options.interactive) std::cout << "\r\033[K";
-        std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", run_name(study, t), code, last_line_of(log_path(t)),
-                                 log_path(t));
+        std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", u.name, code, last_line_of(u.log), u.log);
       }
       running.erase(it);
     }

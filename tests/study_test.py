@@ -193,6 +193,42 @@ class Interrupt(unittest.TestCase):
 SOLVED = "[success_threshold]\n'Pendulum-v1' = -200\n"
 
 
+class BatchedStudy(unittest.TestCase):
+    def test_runs_that_share_their_update_train_as_groups(self):
+        spec = write(harness.tmp("batched.toml"), TINY)
+        out = harness.tmp("batched")
+        r = harness.ddpg("study", "--config", spec, "--out", out, "--batched", "--no-figures", check=True)
+        self.assertIn("8 to run", r.stdout)
+        self.assertIn("(2 batched groups on cpu)", r.stdout)
+        self.assertEqual(sorted(os.listdir(os.path.join(out, "groups"))),
+                         ["group0_Pendulum-v1.toml", "group1_MountainCarContinuous-v0.toml"])
+        for arm in ARMS:
+            for seed in (1, 2):
+                d = os.path.join(out, "runs", arm, f"seed{seed}")
+                with open(os.path.join(d, "summary.json")) as f:
+                    self.assertEqual(json.load(f)["seed"], seed)
+        self.assertEqual(len(rows(os.path.join(out, "runs.csv"))), 8)
+        again = harness.ddpg("study", "--config", spec, "--out", out, "--batched", "--no-figures", check=True)
+        self.assertIn("8 finished already, 0 to run", again.stdout)
+        # Every run of a group is its seed's experiment: the same as in a group of its arm alone.
+        solo = harness.tmp("solo")
+        harness.ddpg("train", "--config", os.path.join(out, "configs", "Pendulum-v1_gauss_seed2.toml"),
+                     "--seeds", "2", "--out", solo, check=True)
+        for name in ("eval.csv", "agent.pt"):
+            a = os.path.join(out, "runs", "Pendulum-v1_gauss", "seed2", name)
+            self.assertEqual(open(a, "rb").read(), open(os.path.join(solo, "seed2", name), "rb").read(), name)
+
+    def test_cuda_without_a_gpu_is_one_line(self):
+        spec = write(harness.tmp("nogpu.toml"), TINY)
+        r = harness.ddpg("study", "--config", spec, "--out", harness.tmp("nogpu"), "--device", "cuda")
+        self.assertEqual(r.returncode, 2)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+        self.assertIn("cuda", r.stderr)
+        r = harness.ddpg("study", "--config", spec, "--out", harness.tmp("nogpu"), "--device", "tpu")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("neither cpu nor cuda", r.stderr)
+
+
 class BadStudyFiles(unittest.TestCase):
     CASES = [
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\nbogus = 1\n" + SOLVED, "unknown key 'bogus'"),

@@ -39,13 +39,16 @@ class BatchedDDPG {
  public:
   // One agent per config; they differ at most in what the update does not see
   // (seed, noise, budgets). Agent k starts from the weights of a single run of configs[k].
+  // cuda_graphs = false runs every update as it is (for comparing the two).
   BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-              torch::Device device);
+              torch::Device device, bool cuda_graphs = true);
   ~BatchedDDPG();
   BatchedDDPG(const BatchedDDPG&) = delete;
   BatchedDDPG& operator=(const BatchedDDPG&) = delete;
 
   std::int64_t size() const { return k_; }
+  // Whether the update runs as a replayed CUDA graph by now.
+  bool update_captured() const;
   torch::Device device() const { return device_; }
 
   // mu(s) of every agent for one observation each: observations [K, obs], actions [K, act], host memory.

@@ -18,6 +18,7 @@ struct BenchOptions {
   double seconds = 2.0;  // target time per measurement
   bool end_to_end = true;
   int end_to_end_episodes = 10;
+  bool batched = false;  // also time BatchedDDPG's update of K agents (always on CUDA)
 };
 
 std::vector<BenchRow> run_benchmarks(const BenchOptions& options);

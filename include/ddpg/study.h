@@ -60,8 +60,13 @@ Study load_study(const std::string& path);
 
 struct StudyOptions {
   std::string out;      // output directory
-  int jobs = 1;         // runs at a time
+  int jobs = 1;         // training processes at a time
   std::string program;  // the ddpg executable to run `train` with
+  // "cpu" (each run its own process) or "cuda": runs that share their shapes and
+  // update (group_key) train as batched groups, one process each, spread over
+  // every visible GPU. `batched` groups them on the CPU too.
+  std::string device = "cpu";
+  bool batched = false;
   bool interactive = false;
   const std::atomic<int>* stop_signal = nullptr;
   int wake_fd = -1;  // readable when stop_signal was set (so that waiting wakes at once)

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "commands.h"
+#include "ddpg/build_info.h"
 #include "ddpg/errors.h"
 #include "ddpg/process.h"
 #include "ddpg/study.h"
@@ -22,6 +23,8 @@ struct StudyArgs {
   std::string config;
   std::string out;
   int jobs = 0;
+  std::string device = "cpu";
+  bool batched = false;
   bool no_figures = false;
   bool report_only = false;
 };
@@ -88,7 +91,15 @@ int run_study_command(const StudyArgs& args) {
   const Study study = load_study(args.config);
   StudyOptions options;
   options.out = args.out.empty() ? default_out(study) : args.out;
-  options.jobs = args.jobs > 0 ? args.jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  options.device = args.device;
+  options.batched = args.batched || args.device != "cpu";
+  if (args.device != "cpu" && args.device != "cuda")
+    throw UsageError("study --device: '" + args.device + "' is neither cpu nor cuda (the groups spread over every GPU)");
+  if (args.device == "cuda") resolve_device("cuda");  // fails with a clear line where there is none
+  // Batched groups all at once by default (one process each); runs one per core.
+  options.jobs = args.jobs > 0 ? args.jobs
+                 : options.batched ? 1 << 20
+                                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   options.program = self_executable();
   options.interactive = isatty(STDOUT_FILENO);
   options.stop_signal = install_stop_handlers();
@@ -120,6 +131,9 @@ std::vector<Command> add_study_commands(CLI::App& app) {
   study->add_option("-j,--jobs", args->jobs, "runs at a time (default: the number of cores; each run uses 1 thread)")
       ->check(kPositive);
   study->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
+  study->add_option("--device", args->device,
+                    "cpu (each run its own process) or cuda (batched groups of runs, spread over every GPU)");
+  study->add_flag("--batched", args->batched, "train runs that share their update as batched groups, on the CPU too");
   auto* rep = study->add_subcommand("report", "statistics and figures of a study's finished runs (no training)");
   rep->add_option("--out,dir", args->out, "the study directory")->required();
   rep->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");

@@ -389,6 +389,7 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   bench->add_option("--device", b->options.device, "cpu, cuda, cuda:N or auto (update, acting, training)");
   bench->add_flag("--json", b->json, "machine-readable output");
   bench->add_flag("--quick", b->quick, "short measurements (a smoke test)");
+  bench->add_flag("--batched", b->options.batched, "also time the update of K agents as one (always on CUDA)");
   return {{train, [args] { return run_train(*args); }}, {bench, [b] { return run_bench(*b); }}};
 }
 
