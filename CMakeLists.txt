@@ -68,6 +68,7 @@ add_library(ddpg_core SHARED
   src/checkpoint.cpp
   src/statistics.cpp
   src/study.cpp
+  src/study_plan.cpp
   src/study_runner.cpp
   src/study_report.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
@@ -118,6 +119,13 @@ if(DDPG_USE_PCH)
   # Its own: a library PCH (-fPIC) cannot serve an executable (-fPIE).
   target_precompile_headers(ddpg_cli PRIVATE <torch/torch.h>)
 endif()
+
+# REPRODUCTION.md's optimal-control line: dynamic programming on Pendulum-v1 (bench/pendulum_optimum.cpp).
+add_executable(pendulum_optimum bench/pendulum_optimum.cpp)
+target_link_libraries(pendulum_optimum PRIVATE ddpg_envs)
+target_compile_options(pendulum_optimum PRIVATE -Wall -Wextra)
+find_package(Threads REQUIRED)
+target_link_libraries(pendulum_optimum PRIVATE Threads::Threads)
 
 # ---- optional rendering (Cairo draws, giflib encodes) ---------------------------
 set(DDPG_HAVE_RENDER OFF)
