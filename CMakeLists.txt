@@ -70,6 +70,7 @@ add_library(ddpg_core SHARED
   src/study.cpp
   src/study_plan.cpp
   src/study_runner.cpp
+  src/study_slurm.cpp
   src/study_report.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC

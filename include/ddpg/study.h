@@ -72,6 +72,40 @@ struct StudyOptions {
   int wake_fd = -1;  // readable when stop_signal was set (so that waiting wakes at once)
 };
 
+// `ddpg study --launcher slurm`: the job array's options (sbatch's, where they have its name).
+struct SlurmOptions {
+  std::string partition, time;  // "" leaves them to the cluster's defaults
+  int cpus_per_task = 1;        // also the training processes' threads
+  int gpus_per_task = 0;
+  int max_parallel = 0;         // tasks at a time (--array=...%M); 0: no limit
+  int checkpoint_before = 120;  // seconds before the time limit: --signal=B:USR1@N
+  int max_requeues = 20;        // a task checkpointed at its time limit requeues itself at most this often
+  std::vector<std::string> sbatch_args;  // more #SBATCH lines, as given
+};
+
+struct SlurmSubmission {
+  std::string job_id;  // "" when nothing was left to run
+  std::size_t tasks = 0, runs = 0;
+  int done = 0;  // runs finished already
+  std::string script;
+};
+
+// Writes DIR/slurm/tasks.toml (array task i: unit i of the study's unfinished
+// work) and DIR/slurm/study.sbatch, submits it with sbatch and records the job
+// id in DIR/slurm/jobs. UsageErrors: no sbatch on PATH, sbatch refusing the
+// options (its message), a job of this directory still queued, a directory of another study.
+SlurmSubmission submit_study_to_slurm(const Study& study, const StudyOptions& options, const SlurmOptions& slurm);
+
+// `ddpg study run-task DIR I`, what array task I runs: trains its unit,
+// resuming from checkpoints and skipping what is finished. 75 when the
+// time-limit warning (SIGUSR1) stopped it after a checkpoint (the script
+// requeues it), 128 + the signal for another stop.
+int run_study_task(const std::string& dir, int index, const std::atomic<int>* stop_signal);
+
+// `ddpg study status DIR`: per arm, runs done, running, pending and failed,
+// from the run directories (and squeue for a Slurm study), with each failure's last log line.
+std::string study_status(const Study& study, const std::string& dir);
+
 struct StudyProgress {
   int done = 0, failed = 0;
   int stopped_by_signal = 0;

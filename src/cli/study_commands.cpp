@@ -25,6 +25,9 @@ struct StudyArgs {
   int jobs = 0;
   std::string device = "cpu";
   bool batched = false;
+  std::string launcher = "local";
+  SlurmOptions slurm;
+  int task = -1;
   bool no_figures = false;
   bool report_only = false;
 };
@@ -88,6 +91,8 @@ int run_study_command(const StudyArgs& args) {
     return report(load_study(spec), args.out, !args.no_figures);
   }
   if (args.config.empty()) throw UsageError("study: --config FILE is required (for example studies/report.toml)");
+  if (args.launcher != "local" && args.launcher != "slurm")
+    throw UsageError("study --launcher: '" + args.launcher + "' is neither local nor slurm");
   const Study study = load_study(args.config);
   StudyOptions options;
   options.out = args.out.empty() ? default_out(study) : args.out;
@@ -101,6 +106,20 @@ int run_study_command(const StudyArgs& args) {
                  : options.batched ? 1 << 20
                                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   options.program = self_executable();
+  if (args.launcher == "slurm") {
+    const SlurmSubmission sub = submit_study_to_slurm(study, options, args.slurm);
+    if (sub.job_id.empty()) {
+      std::cout << fmt::format("study '{}': all {} runs finished already; nothing submitted\n", study.name, sub.done);
+      return report(study, options.out, !args.no_figures);
+    }
+    std::cout << fmt::format(
+        "study '{}': submitted Slurm job {} ({} array tasks for {} runs; {} finished already) from {}\n"
+        "  watch:    ddpg study status {}    (or squeue -j {})\n"
+        "  continue: the same ddpg study command resubmits what is unfinished\n"
+        "  results:  ddpg study report {}\n",
+        study.name, sub.job_id, sub.tasks, sub.runs, sub.done, sub.script, options.out, sub.job_id, options.out);
+    return 0;
+  }
   options.interactive = isatty(STDOUT_FILENO);
   options.stop_signal = install_stop_handlers();
   options.wake_fd = stop_wake_fd();
@@ -134,10 +153,38 @@ std::vector<Command> add_study_commands(CLI::App& app) {
   study->add_option("--device", args->device,
                     "cpu (each run its own process) or cuda (batched groups of runs, spread over every GPU)");
   study->add_flag("--batched", args->batched, "train runs that share their update as batched groups, on the CPU too");
+  study->add_option("--launcher", args->launcher, "local (child processes here, the default) or slurm (a job array)");
+  study->add_option("--partition", args->slurm.partition, "slurm: the partition");
+  study->add_option("--time", args->slurm.time, "slurm: each task's time limit (sbatch --time)");
+  study->add_option("--cpus-per-task", args->slurm.cpus_per_task, "slurm: CPUs per task (also training threads)")
+      ->check(kPositive);
+  study->add_option("--gpus-per-task", args->slurm.gpus_per_task, "slurm: GPUs per task")->check(kNonNegative);
+  study->add_option("--max-parallel", args->slurm.max_parallel, "slurm: array tasks at a time (0: no limit)")
+      ->check(kNonNegative);
+  study->add_option("--checkpoint-before", args->slurm.checkpoint_before,
+                    "slurm: seconds before the time limit to checkpoint (--signal=B:USR1@N)")
+      ->check(kPositive);
+  study->add_option("--sbatch-arg", args->slurm.sbatch_args, "slurm: one more #SBATCH line, e.g. --sbatch-arg=--qos=low");
+  auto* status = study->add_subcommand("status", "runs done, running, pending and failed of a study directory");
+  status->add_option("dir", args->out, "the study directory")->required();
+  auto* task = study->add_subcommand("run-task", "what one Slurm array task runs (called by DIR/slurm/study.sbatch)");
+  task->add_option("dir", args->out, "the study directory")->required();
+  task->add_option("index", args->task, "the array task (SLURM_ARRAY_TASK_ID)")->required()->check(kNonNegative);
   auto* rep = study->add_subcommand("report", "statistics and figures of a study's finished runs (no training)");
   rep->add_option("--out,dir", args->out, "the study directory")->required();
   rep->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
-  return {{rep,
+  auto study_of = [](const std::string& dir) {
+    const std::string spec = (fs::path(dir) / "study.toml").string();
+    std::error_code ec;
+    if (!fs::exists(spec, ec)) throw UsageError("'" + dir + "' has no study.toml (not a study directory)");
+    return load_study(spec);
+  };
+  return {{status, [args, study_of] {
+             std::cout << study_status(study_of(args->out), args->out);
+             return 0;
+           }},
+          {task, [args] { return run_study_task(args->out, args->task, install_stop_handlers()); }},
+          {rep,
            [args] {
              args->report_only = true;
              return run_study_command(*args);

@@ -169,8 +169,8 @@ int run_group_command(std::vector<GroupRun> runs, const std::string& what) {
     stopped = std::max(stopped, r.stopped_by_signal);
   }
   if (stopped) {
-    std::cout << fmt::format("stopped by {}; every unfinished run checkpointed. Continue with the same command.\n",
-                             stopped == SIGINT ? "SIGINT" : "SIGTERM");
+    std::cout << fmt::format("stopped by SIG{}; every unfinished run checkpointed. Continue with the same command.\n",
+                             sigabbrev_np(stopped) ? sigabbrev_np(stopped) : "?");
     return 128 + stopped;
   }
   std::cout << fmt::format("done: {} runs, {} env steps in {:.1f} s\n", results.size(), steps, wall);
@@ -295,7 +295,9 @@ int run_train(const TrainArgs& args) {
   if (r.stopped_by_signal) {
     std::cout << fmt::format("\nstopped by {} after {} env steps; checkpoint written. Continue with: ddpg train "
                              "--resume {}\n",
-                             r.stopped_by_signal == SIGINT ? "SIGINT" : "SIGTERM", r.total_steps, r.run_dir);
+                             sigabbrev_np(r.stopped_by_signal) ? std::string("SIG") + sigabbrev_np(r.stopped_by_signal)
+                                                               : std::to_string(r.stopped_by_signal),
+                             r.total_steps, r.run_dir);
     return 128 + r.stopped_by_signal;
   }
   const std::string test = config.test_episodes > 0
@@ -359,6 +361,7 @@ const std::atomic<int>* install_stop_handlers() {
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
+  sigaction(SIGUSR1, &action, nullptr);  // Slurm's warning before a time limit (--signal)
   return &stop_signal;
 }
 
