@@ -5,6 +5,7 @@
 #   bash scripts/setup.sh train [ddpg train options...]   # the main job: Pendulum-v1, report preset
 #   bash scripts/setup.sh test                            # the whole test suite (ctest)
 #   bash scripts/setup.sh build                           # install + build only
+#   bash scripts/setup.sh deps                            # install what the tests need, Slurm too (.ci/run)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode="${1:-build}"
@@ -13,6 +14,8 @@ shift || true
 packages=(build-essential cmake ninja-build git libtorch-dev libopenblas0-pthread libfmt-dev libgtest-dev
           libgmock-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev python3 python3-numpy python3-torch
           pkg-config libcairo2-dev libgif-dev fonts-dejavu-core python3-pil python3-matplotlib)
+# The test suite also runs ddpg study on a real one-node Slurm (tests/slurm_test.py).
+[ "$mode" = test ] || [ "$mode" = deps ] && packages+=(slurmctld slurmd slurm-client munge)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -26,6 +29,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
+[ "$mode" = deps ] && exit 0
 build_dir="${DDPG_BUILD_DIR:-build}"
 cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
 cmake --build "$build_dir" -j "$(nproc)"

@@ -7,21 +7,12 @@
 #include "ddpg/batched_ddpg.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/seeding.h"
+#include "agents.h"
 
 namespace ddpg {
 namespace {
 
 constexpr double kU = 0x1.0p-24;  // float32 unit roundoff
-
-torch::Tensor flat(const torch::nn::Module& m) {
-  std::vector<torch::Tensor> parts;
-  for (const auto& p : m.parameters()) parts.push_back(p.detach().to(torch::kFloat64).reshape(-1));
-  return torch::cat(parts);
-}
-
-std::vector<torch::Tensor> nets(const DDPG& a) {
-  return {flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
-}
 
 // One random minibatch per agent and update: rows s, a, r, s', terminal.
 std::vector<Batch> batches(int count, int n, int obs, int act, std::uint64_t seed) {
@@ -36,19 +27,6 @@ std::vector<Batch> batches(int count, int n, int obs, int act, std::uint64_t see
 void put_rows(const Batch& b, float* rows) {
   const auto packed = torch::cat({b.states, b.actions, b.rewards, b.next_states, b.terminals}, 1).contiguous();
   std::copy_n(packed.data_ptr<float>(), packed.numel(), rows);
-}
-
-Config config_with_seed(std::uint64_t seed) {
-  Config c;
-  c.seed = seed;
-  c.engine = "reference";
-  return c;
-}
-
-// A single run's agent, built as the trainer builds it (its seed's init stream).
-std::unique_ptr<DDPG> single_agent(const Config& c, int obs, int act) {
-  torch::manual_seed(derive_seed(c.seed, kTorchInit));
-  return std::make_unique<DDPG>(c, obs, act, torch::kCPU);
 }
 
 TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
@@ -92,12 +70,12 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
     c.seed = 4;
     c.batch_size = 64;
     const int obs = 3, act = paper ? 2 : 1, updates = 10;
-    auto reference = single_agent(c, obs, act);
+    auto reference = test::agent_of(c, obs, act);
     BatchedDDPG batched({c}, obs, act, torch::kCPU);
-    auto copy = single_agent(c, obs, act);
+    auto copy = test::agent_of(c, obs, act);
     batched.copy_agent(0, *copy);
-    const auto start = nets(*reference);
-    for (int i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*copy)[static_cast<std::size_t>(i)], start[static_cast<std::size_t>(i)]))
+    const auto start = test::nets(*reference);
+    for (int i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*copy)[static_cast<std::size_t>(i)], start[static_cast<std::size_t>(i)]))
         << "agent 0 does not start from its seed's weights";
     for (const auto& b : batches(updates, c.batch_size, obs, act, 11)) {
       reference->update(b);
@@ -110,7 +88,7 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
       EXPECT_NEAR(s.mean_q, r.mean_q, 1e-4 * (1 + std::abs(r.mean_q)));
     }
     batched.copy_agent(0, *copy);
-    const auto after = nets(*copy), ref = nets(*reference);
+    const auto after = test::nets(*copy), ref = test::nets(*reference);
     for (std::size_t i = 0; i < 4; ++i) {
       const double apart = (after[i] - ref[i]).norm().item<double>();
       const double moved = (ref[i] - start[i]).norm().item<double>();
@@ -124,9 +102,9 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
 // that does not update this step keeps everything as it was.
 TEST(BatchedDDPG, AgentsNeverMix) {
   const int obs = 3, act = 1;
-  const std::vector<Config> three = {config_with_seed(1), config_with_seed(2), config_with_seed(3)};
+  const std::vector<Config> three = {test::reference_config(1), test::reference_config(2), test::reference_config(3)};
   BatchedDDPG group(three, obs, act, torch::kCPU);
-  BatchedDDPG alone({config_with_seed(2)}, obs, act, torch::kCPU);
+  BatchedDDPG alone({test::reference_config(2)}, obs, act, torch::kCPU);
   const auto data = batches(3 * 6, three[0].batch_size, obs, act, 12);
   for (int u = 0; u < 6; ++u) {
     for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], group.minibatch_rows(k));
@@ -134,39 +112,39 @@ TEST(BatchedDDPG, AgentsNeverMix) {
     group.update({u % 2 == 0, true, false});  // agent 0 every other step, agent 2 never
     alone.update({true});
   }
-  auto a = single_agent(config_with_seed(2), obs, act), b = single_agent(config_with_seed(2), obs, act);
+  auto a = test::agent_of(test::reference_config(2), obs, act), b = test::agent_of(test::reference_config(2), obs, act);
   group.copy_agent(1, *a);
   alone.copy_agent(0, *b);
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*a)[i], nets(*b)[i])) << "network " << i;
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*a)[i], test::nets(*b)[i])) << "network " << i;
   EXPECT_EQ(group.take_update_stats(1).critic_loss, alone.take_update_stats(0).critic_loss);
   // Agent 2 never updated: still its seed's initial agent, Adam untouched.
-  auto start = single_agent(config_with_seed(3), obs, act), now = single_agent(config_with_seed(3), obs, act);
+  auto start = test::agent_of(test::reference_config(3), obs, act), now = test::agent_of(test::reference_config(3), obs, act);
   group.copy_agent(2, *now);
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*now)[i], nets(*start)[i]));
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*now)[i], test::nets(*start)[i]));
   EXPECT_EQ(adam_state(*now->actor_optimizer, now->actor->linear1->weight).step(), 0);
   EXPECT_EQ(group.take_update_stats(2).updates, 0);
-  auto zero = single_agent(config_with_seed(1), obs, act);
+  auto zero = test::agent_of(test::reference_config(1), obs, act);
   group.copy_agent(0, *zero);
   EXPECT_EQ(adam_state(*zero->critic_optimizer, zero->critic->linear2->bias).step(), 3);
 }
 
 TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {
   const int obs = 2, act = 1;
-  Config c = config_with_seed(5);
+  Config c = test::reference_config(5);
   c.env = "MountainCarContinuous-v0";
-  BatchedDDPG group({c, config_with_seed(6)}, obs, act, torch::kCPU);
+  BatchedDDPG group({c, test::reference_config(6)}, obs, act, torch::kCPU);
   for (const auto& b : batches(2, c.batch_size, obs, act, 13)) {
     put_rows(b, group.minibatch_rows(0));
     put_rows(b, group.minibatch_rows(1));
     group.update({true, true});
   }
-  auto out = single_agent(c, obs, act);
+  auto out = test::agent_of(c, obs, act);
   group.copy_agent(0, *out);
   // Into agent 1's place, then out again: everything the checkpoint holds comes back.
   group.load_agent(1, *out);
-  auto back = single_agent(config_with_seed(7), obs, act);
+  auto back = test::agent_of(test::reference_config(7), obs, act);
   group.copy_agent(1, *back);
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(nets(*back)[i], nets(*out)[i]));
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*back)[i], test::nets(*out)[i]));
   for (const auto* p : {&back->critic->linear1->weight, &back->critic->linear3->bias}) {
     const auto& s = adam_state(*back->critic_optimizer, *p);
     const auto& t = adam_state(*out->critic_optimizer, p == &back->critic->linear1->weight ? out->critic->linear1->weight

@@ -25,6 +25,7 @@
 
 #include "ddpg/cpu_engine.h"
 #include "ddpg/ddpg.h"
+#include "agents.h"
 
 namespace ddpg {
 namespace {
@@ -248,12 +249,6 @@ std::vector<Batch> random_batches(int count, int n, int obs, int act) {
   return out;
 }
 
-torch::Tensor flat(const torch::nn::Module& m) {
-  std::vector<torch::Tensor> parts;
-  for (const auto& p : m.parameters()) parts.push_back(f64(p).reshape(-1));
-  return torch::cat(parts);
-}
-
 // Engine and reference trained side by side from the same start on the same batches.
 struct SideBySide {
   std::vector<torch::Tensor> start, engine, reference;  // per network, flattened
@@ -269,19 +264,16 @@ SideBySide train_side_by_side(Config c, int obs, int act, int updates, const Con
   torch::manual_seed(3);
   DDPG reference(c, obs, act, torch::kCPU);
   EXPECT_TRUE(engine.uses_cpu_engine());
-  auto nets = [](const DDPG& a) {
-    return std::vector<torch::Tensor>{flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
-  };
   SideBySide out;
-  out.start = nets(reference);
+  out.start = test::nets(reference);
   for (const auto& b : random_batches(updates, c.batch_size, obs, act)) {
     engine.update(b);
     reference.update(b);
     out.engine_stats.push_back(engine.take_update_stats());
     out.reference_stats.push_back(reference.take_update_stats());
   }
-  out.engine = nets(engine);
-  out.reference = nets(reference);
+  out.engine = test::nets(engine);
+  out.reference = test::nets(reference);
   return out;
 }
 
@@ -379,7 +371,7 @@ TEST_F(CpuEngine, EachPathIsBitwiseDeterministic) {
       torch::manual_seed(5);
       DDPG agent(c, 3, 1, torch::kCPU);
       for (const auto& b : random_batches(5, c.batch_size, 3, 1)) agent.update(b);
-      finals.push_back(torch::cat({flat(*agent.actor), flat(*agent.critic), flat(*agent.critic_target)}));
+      finals.push_back(torch::cat({test::flat(*agent.actor), test::flat(*agent.critic), test::flat(*agent.critic_target)}));
     }
     EXPECT_TRUE(torch::equal(finals[0], finals[1])) << engine;
   }
@@ -397,7 +389,7 @@ TEST_F(CpuEngine, StateMovesBetweenPathsAndTheEngineTrainsWhatWasLoaded) {
   source.save_state(out);
   std::ostringstream bytes;
   out.save_to(bytes);
-  const auto saved = flat(*source.critic);
+  const auto saved = test::flat(*source.critic);
   std::map<std::string, torch::Tensor> after;
   for (const char* engine : {"auto", "reference"}) {
     SCOPED_TRACE(engine);
@@ -409,10 +401,10 @@ TEST_F(CpuEngine, StateMovesBetweenPathsAndTheEngineTrainsWhatWasLoaded) {
     torch::serialize::InputArchive in;
     in.load_from(in_bytes);
     loaded.load_state(in);
-    EXPECT_TRUE(torch::equal(flat(*loaded.critic), saved));
+    EXPECT_TRUE(torch::equal(test::flat(*loaded.critic), saved));
     EXPECT_EQ(adam_state(*loaded.critic_optimizer, loaded.critic->linear1->weight).step(), 1);
     loaded.update(batches[1]);
-    after[engine] = flat(*loaded.critic);
+    after[engine] = test::flat(*loaded.critic);
     EXPECT_FALSE(torch::equal(after[engine], saved)) << "the update did not move the loaded parameters";
   }
   // Both continued the same training: their second steps agree far better than a step's size.

@@ -6,34 +6,13 @@
 #include "ddpg/batched_ddpg.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/seeding.h"
+#include "agents.h"
 
 namespace ddpg {
 namespace {
 
 #define REQUIRE_CUDA() \
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device (the GPU machine runs these)";
-
-torch::Tensor flat(const torch::nn::Module& m) {
-  std::vector<torch::Tensor> parts;
-  for (const auto& p : m.parameters()) parts.push_back(p.detach().to(torch::kCPU, torch::kFloat64).reshape(-1));
-  return torch::cat(parts);
-}
-
-std::vector<torch::Tensor> nets(const DDPG& a) {
-  return {flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
-}
-
-Config seeded(std::uint64_t seed) {
-  Config c;
-  c.seed = seed;
-  c.engine = "reference";
-  return c;
-}
-
-std::unique_ptr<DDPG> cpu_agent(const Config& c, int obs, int act) {
-  torch::manual_seed(derive_seed(c.seed, kTorchInit));
-  return std::make_unique<DDPG>(c, obs, act, torch::kCPU);
-}
 
 void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
   torch::manual_seed(seed);
@@ -47,7 +26,7 @@ void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
 // The captured graph replays what the update does when it runs as it is: the same kernels.
 TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   REQUIRE_CUDA();
-  const std::vector<Config> configs = {seeded(1), seeded(2)};
+  const std::vector<Config> configs = {test::reference_config(1), test::reference_config(2)};
   BatchedDDPG graphed(configs, 3, 1, torch::kCUDA), eager(configs, 3, 1, torch::kCUDA, /*cuda_graphs=*/false);
   for (int u = 0; u < 12; ++u) {
     for (int k = 0; k < 2; ++k) {
@@ -62,14 +41,14 @@ TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   EXPECT_FALSE(eager.update_captured());
   bool bitwise = true;
   for (int k = 0; k < 2; ++k) {
-    auto a = cpu_agent(configs[static_cast<std::size_t>(k)], 3, 1), b = cpu_agent(configs[static_cast<std::size_t>(k)], 3, 1);
+    auto a = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1), b = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1);
     graphed.copy_agent(k, *a);
     eager.copy_agent(k, *b);
-    auto start = cpu_agent(configs[static_cast<std::size_t>(k)], 3, 1);
+    auto start = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1);
     for (std::size_t i = 0; i < 4; ++i) {
-      bitwise = bitwise && torch::equal(nets(*a)[i], nets(*b)[i]);
-      const double moved = (nets(*b)[i] - nets(*start)[i]).norm().item<double>();
-      EXPECT_LE((nets(*a)[i] - nets(*b)[i]).norm().item<double>(), 2.5e-3 * moved + 72 * 0x1.0p-24 * nets(*b)[i].norm().item<double>())
+      bitwise = bitwise && torch::equal(test::nets(*a)[i], test::nets(*b)[i]);
+      const double moved = (test::nets(*b)[i] - test::nets(*start)[i]).norm().item<double>();
+      EXPECT_LE((test::nets(*a)[i] - test::nets(*b)[i]).norm().item<double>(), 2.5e-3 * moved + 72 * 0x1.0p-24 * test::nets(*b)[i].norm().item<double>())
           << "agent " << k << " network " << i;
     }
     EXPECT_EQ(graphed.take_update_stats(k).updates, eager.take_update_stats(k).updates);
@@ -82,10 +61,10 @@ TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
 TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
   REQUIRE_CUDA();
   const int updates = 10;
-  auto reference = cpu_agent(seeded(2), 3, 1);
-  BatchedDDPG alone({seeded(2)}, 3, 1, torch::kCUDA);
-  BatchedDDPG group({seeded(1), seeded(2), seeded(3)}, 3, 1, torch::kCUDA);
-  const auto start = nets(*reference);
+  auto reference = test::agent_of(test::reference_config(2), 3, 1);
+  BatchedDDPG alone({test::reference_config(2)}, 3, 1, torch::kCUDA);
+  BatchedDDPG group({test::reference_config(1), test::reference_config(2), test::reference_config(3)}, 3, 1, torch::kCUDA);
+  const auto start = test::nets(*reference);
   for (int u = 0; u < updates; ++u) {
     fill_rows(alone, 0, static_cast<std::uint64_t>(u));
     for (int k = 0; k < 3; ++k) fill_rows(group, k, static_cast<std::uint64_t>(k == 1 ? u : 1000 + u));
@@ -97,10 +76,10 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
     alone.update({true});
     group.update({true, true, true});
   }
-  auto a = cpu_agent(seeded(2), 3, 1), g = cpu_agent(seeded(2), 3, 1);
+  auto a = test::agent_of(test::reference_config(2), 3, 1), g = test::agent_of(test::reference_config(2), 3, 1);
   alone.copy_agent(0, *a);
   group.copy_agent(1, *g);
-  const auto ref = nets(*reference), mine = nets(*a), in_group = nets(*g);
+  const auto ref = test::nets(*reference), mine = test::nets(*a), in_group = test::nets(*g);
   for (std::size_t i = 0; i < 4; ++i) {
     const double moved = (ref[i] - start[i]).norm().item<double>();
     const double budget = 2.5e-3 * moved + 6 * updates * 0x1.0p-24 * ref[i].norm().item<double>();
@@ -112,7 +91,7 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
 TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
   REQUIRE_CUDA();
   // DDPG's reference update on CUDA (engine = "reference") still works, eagerly.
-  Config c = seeded(3);
+  Config c = test::reference_config(3);
   c.device = "cuda";
   DDPG agent(c, 3, 1, torch::kCUDA);
   EXPECT_FALSE(agent.uses_cpu_engine());
