@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 mode="${1:-build}"
 shift || true
 
-packages=(build-essential cmake ninja-build git libtorch-dev libopenblas0-pthread libfmt-dev libgtest-dev
+packages=(build-essential cmake ninja-build git libtorch-dev libopenblas0-pthread libopenblas-pthread-dev libfmt-dev libgtest-dev
           libgmock-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev python3 python3-numpy python3-torch
           pkg-config libcairo2-dev libgif-dev fonts-dejavu-core python3-pil python3-matplotlib)
 # The test suite also runs ddpg study on a real one-node Slurm (tests/slurm_test.py).
@@ -25,7 +25,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   [ "$(id -u)" -eq 0 ] || sudo="sudo"
   echo "setup: installing ${missing[*]}"
   $sudo apt-get update -qq
-  # OpenBLAS matters: without it Debian's LibTorch falls back to the reference BLAS (5-10x slower).
+  # OpenBLAS matters: without it Debian's LibTorch falls back to the reference BLAS (5-10x slower),
+  # and without its -dev package (cblas.h, its CMake package) the build has no CPU engine.
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
