@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
-#   bash scripts/gpu_check.sh [build] [test] [bench] [study] [study50] [all]   (all: build test bench)
+#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
+# unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
@@ -15,7 +16,7 @@ exec > >(tee -a "$OUT/gpu_check.log") 2>&1
 cd "$(dirname "$0")/.."
 phases=" $* "
 [ "$phases" = "  " ] && phases=" all "
-want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study*) ]]; }
+want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study* && "$1" != unit) ]]; }
 stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 
 mkdir -p .deps/openblas/lib
@@ -40,6 +41,11 @@ if want test; then
   stamp test
   (cd build-cuda && ctest --output-on-failure -j 12 2>&1 | tail -30)
   build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:CpuEngine.RunsOnThisBuild*' 2>&1 | grep -E "OK|FAILED|agree|differ|SKIPPED"
+fi
+
+if want unit; then
+  stamp unit
+  build-cuda/tests/ddpg_tests 2>&1 | grep -E "^\[  (PASSED|FAILED|SKIPPED) |OK \] (Cuda|CpuEngine)|agree|differ|Failure" | head -60
 fi
 
 if want bench; then
