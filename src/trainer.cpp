@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <iostream>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -475,6 +474,11 @@ std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool bat
 }
 
 // A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
+void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch& found) {
+  if (observer.on_warning)
+    for (const auto& p : found.problems) observer.on_warning(run, "skipping " + p);
+}
+
 bool single_run_batched(const Config& c, const torch::Device& device) { return device.is_cuda() && c.engine == "auto"; }
 
 TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {
@@ -487,10 +491,10 @@ TrainResult train_one(const Config& config, const std::string& run_dir, bool res
   }
   runs.push_back(std::make_unique<Run>(0, config, RunDirectory::reopen(run_dir)));
   const CheckpointSearch found = find_latest_checkpoint((fs::path(run_dir) / "checkpoints").string());
-  for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";
+  warn_skipped(options.observer, 0, found);
   if (!found.latest) throw Error("cannot resume '" + run_dir + "': no valid checkpoint in its checkpoints/");
   runs.front()->load_checkpoint(*found.latest, *agents, device);
-  std::cout << "from " << *found.latest << "\n";
+  if (options.observer.on_resume) options.observer.on_resume(0, *found.latest);
   // Complete but without summary.json: stopped after the last checkpoint; run_group() then only writes the final files.
   std::error_code ec;
   if (runs.front()->complete() && fs::exists(fs::path(run_dir) / "summary.json", ec)) {
@@ -563,7 +567,7 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
     const bool exists = fs::exists(fs::path(r.dir) / "config.toml", ec);
     if (exists) {
       const CheckpointSearch found = find_latest_checkpoint((fs::path(r.dir) / "checkpoints").string());
-      for (const auto& p : found.problems) std::cerr << "ddpg: warning: skipping " << p << "\n";
+      warn_skipped(options.observer, static_cast<int>(k), found);
       if (found.latest) latest[k] = *found.latest;
     }
     if (latest[k].empty()) {  // never started, or stopped before its first checkpoint
@@ -582,6 +586,7 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
   for (std::size_t k = 0; k < group.size(); ++k) {
     if (latest[k].empty()) continue;
     runs[k]->load_checkpoint(latest[k], *agents, device);
+    if (options.observer.on_resume) options.observer.on_resume(static_cast<int>(k), latest[k]);
     std::error_code ec;
     done[k] = runs[k]->complete() && fs::exists(fs::path(group[k].dir) / "summary.json", ec);
     if (!done[k]) runs[k]->write_config();

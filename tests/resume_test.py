@@ -128,7 +128,7 @@ class Resume(unittest.TestCase):
         run = harness.tmp("corrupt")
         harness.ddpg("train", *RUN, "--set", "episodes=4", "--out", run, check=True)
         ckpt = os.path.join(run, "checkpoints")
-        newest = sorted(f for f in os.listdir(ckpt) if f.endswith(".pt"))[-1]
+        *_, previous, newest = sorted(f for f in os.listdir(ckpt) if f.endswith(".pt"))
         # Flip a byte of the newest: reported, and the previous checkpoint is used instead.
         with open(os.path.join(ckpt, newest), "r+b") as f:
             f.seek(os.path.getsize(os.path.join(ckpt, newest)) // 2)
@@ -138,6 +138,8 @@ class Resume(unittest.TestCase):
         r = harness.ddpg("train", "--resume", run, "--set", "episodes=5")
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertIn("checksum mismatch", r.stderr)
+        self.assertRegex(r.stderr, r"^ddpg: warning: skipping .*" + newest)
+        self.assertIn("from " + os.path.join(ckpt, previous), r.stdout)
         # Truncate every checkpoint: a clear error, exit 1.
         for f in os.listdir(ckpt):
             if f.endswith(".pt"):

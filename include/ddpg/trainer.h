@@ -44,6 +44,10 @@ struct TrainObserver {
   std::function<StepObserver(int run, int after_episode, int test_episode)> watch_test_episode;
   // After a run of a group wrote its final files.
   std::function<void(int run, const TrainResult&)> on_run_finished;
+  // A run resumes from `checkpoint`.
+  std::function<void(int run, const std::string& checkpoint)> on_resume;
+  // Something the user should know that does not stop the run: a checkpoint skipped as unreadable, and why.
+  std::function<void(int run, const std::string& message)> on_warning;
 };
 
 struct TrainOptions {
