@@ -59,6 +59,7 @@ add_library(ddpg_core SHARED
   src/cuda_graph.cpp
   src/rollout.cpp
   src/trainer.cpp
+  src/train_messages.cpp
   src/group_file.cpp
   src/policy.cpp
   src/run_files.cpp

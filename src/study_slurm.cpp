@@ -213,8 +213,7 @@ int run_study_task(const std::string& dir, int index, const std::atomic<int>* st
   const int threads = cpus && std::atoi(cpus) > 0 ? std::atoi(cpus) : 1;
   TrainOptions options;
   options.stop_signal = stop_signal;
-  options.observer.on_resume = [](int, const std::string& checkpoint) { std::cout << "from " << checkpoint << "\n"; };
-  options.observer.on_warning = [](int, const std::string& message) { std::cerr << "ddpg: warning: " << message << "\n"; };
+  print_resume_messages(options.observer);
   int stopped = 0;
   if (const auto group = task["group"].value<std::string>()) {
     std::vector<GroupRun> runs = read_group_file((out / *group).string());

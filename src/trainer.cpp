@@ -473,12 +473,12 @@ std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool bat
   return std::make_unique<BatchedAgents>(configs, obs, act, device);  // each agent from its own seed's stream
 }
 
-// A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
 void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch& found) {
   if (observer.on_warning)
     for (const auto& p : found.problems) observer.on_warning(run, "skipping " + p);
 }
 
+// A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
 bool single_run_batched(const Config& c, const torch::Device& device) { return device.is_cuda() && c.engine == "auto"; }
 
 TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {

@@ -50,6 +50,10 @@ struct TrainObserver {
   std::function<void(int run, const std::string& message)> on_warning;
 };
 
+// The commands' messages about resuming (src/train_messages.cpp): "from <checkpoint>" on stdout and
+// "ddpg: warning: ..." on stderr. Sets on_resume and on_warning; `warnings_only` leaves on_resume empty.
+void print_resume_messages(TrainObserver& observer, bool warnings_only = false);
+
 struct TrainOptions {
   // Set (by a signal handler) to a signal number: finish the current step,
   // write a checkpoint of every unfinished run, close the files and return.

@@ -150,14 +150,12 @@ class GroupProgress {
   Clock::time_point t0_ = Clock::now();
 };
 
-void print_warning(int, const std::string& message) { std::cerr << "ddpg: warning: " << message << "\n"; }
-
 int run_group_command(std::vector<GroupRun> runs, const std::string& what) {
   TrainOptions options;
   auto progress = std::make_shared<GroupProgress>(runs.size());
   options.observer.on_episode = [progress](int run, const EpisodeRecord& r) { progress->episode(run, r); };
   options.observer.on_run_finished = [progress](int, const TrainResult& r) { progress->finished(r); };
-  options.observer.on_warning = print_warning;
+  print_resume_messages(options.observer, /*warnings_only=*/true);  // not a "from" line for each of up to 200 seeds
   options.stop_signal = install_stop_handlers();
   std::cout << fmt::format("ddpg train: {} runs as one batched group on {} ({})\n", runs.size(),
                            runs.front().config.device, what)
@@ -279,8 +277,7 @@ int run_train(const TrainArgs& args) {
   TrainOptions options;
   options.observer.on_episode = ProgressLine(config.episodes, isatty(STDOUT_FILENO));
   if (args.render_every > 0) options.observer.watch_test_episode = test_episode_gifs(config, run_dir, args.render_every);
-  options.observer.on_resume = [](int, const std::string& checkpoint) { std::cout << "from " << checkpoint << "\n"; };
-  options.observer.on_warning = print_warning;
+  print_resume_messages(options.observer);
   options.stop_signal = install_stop_handlers();
   TrainResult r;
   if (!args.resume_dir.empty()) {
