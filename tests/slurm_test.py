@@ -85,13 +85,14 @@ class Slurm(unittest.TestCase):
         r = subprocess.run(["squeue", "-h", "-r", "-j", job, "-o", "%K %T %r"], capture_output=True, text=True)
         return {line.split()[0]: line.split()[1:] for line in r.stdout.splitlines() if line.strip()}
 
-    def wait(self, job, timeout=150, until=None):
+    def wait(self, job, timeout=150, until=None, finished=None):
         """Until the job has left the queue (or `until()` holds). A requeued task waits 2 minutes for its
         BeginTime; the test lets it start at once (scontrol update StartTime=now)."""
         t0 = time.time()
         while True:
             tasks = self.tasks(job)
-            if not tasks or (until and until()):
+            # A task between its exit and its requeue is briefly out of the queue: `finished` tells that apart.
+            if (not tasks and (finished is None or finished())) or (until and until()):
                 return
             for task, (state, *reason) in tasks.items():
                 if state == "PENDING" and reason and reason[0] == "BeginTime":
@@ -130,7 +131,8 @@ class Slurm(unittest.TestCase):
         out = harness.tmp("s2-slurm")
         # A minute per attempt, the warning 55 s before its end: the run (~45 s of work) is warned mid-way.
         job = self.submit(spec, out, "--time", "00:01:00", "--checkpoint-before", "55")
-        self.wait(job, timeout=300)
+        summary = os.path.join(out, "runs", "Pendulum-v1_ou", "seed3", "summary.json")
+        self.wait(job, timeout=600, finished=lambda: os.path.exists(summary))
         self.assertEqual(p.wait(timeout=300), 0)
         log = open(os.path.join(out, "logs", f"slurm-{job}_0.out")).read()
         self.assertIn("checkpointed at the time-limit warning (SIGUSR1)", log)
