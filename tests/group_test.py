@@ -92,15 +92,8 @@ class Group(unittest.TestCase):
             out = harness.tmp(f"killed{trial}")
             p = subprocess.Popen([harness.ARGS.ddpg, "train", "--seeds", "1-3", *SHORT, "--out", out],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            first = os.path.join(out, "seed3", "checkpoints", "checkpoint-000000000600.pt.json")
-            t0 = time.time()
-            while not os.path.exists(first):
-                self.assertIsNone(p.poll(), "the group ended before its first checkpoint")
-                self.assertLess(time.time() - t0, 120)
-                time.sleep(0.02)
-            time.sleep(rng.uniform(0.0, 1.0))
-            p.kill()
-            p.wait()
+            # Part-way into the last of the 3 episodes (each run has checkpointed after its first two).
+            harness.interrupt_mid_episode(p, os.path.join(out, "seed3", "episodes.csv"), 2, rng.uniform(0.05, 0.7))
             self.assertEqual(p.returncode, -signal.SIGKILL, "the group finished before the kill")
             harness.ddpg("train", "--resume", out, check=True)
             for seed in (1, 2, 3):

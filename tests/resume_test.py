@@ -6,7 +6,6 @@ import os
 import random
 import signal
 import subprocess
-import time
 import unittest
 
 import harness
@@ -23,16 +22,6 @@ def rows_without_wall(path):
 def start(out, *extra):
     return subprocess.Popen([harness.ARGS.ddpg, "train", *RUN, *extra, "--out", out], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-
-
-def wait_for(path, proc, timeout=120):
-    t0 = time.time()
-    while not os.path.exists(path):
-        if proc.poll() is not None:
-            raise AssertionError(f"training ended ({proc.returncode}) before {path} appeared")
-        if time.time() - t0 > timeout:
-            raise AssertionError(f"timed out waiting for {path}")
-        time.sleep(0.02)
 
 
 class Resume(unittest.TestCase):
@@ -54,11 +43,9 @@ class Resume(unittest.TestCase):
         for trial in range(2):
             run = harness.tmp(f"killed{trial}")
             proc = start(run)
-            # After the first checkpoint (episode 2 = 200*4 steps incl. warm-up), kill at a random later moment.
-            wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
-            time.sleep(rng.uniform(0.0, 1.2))
-            proc.kill()
-            proc.wait()
+            # After the first checkpoint (episode 2), part-way into episode 4 or 5 of 6.
+            harness.interrupt_mid_episode(proc, os.path.join(run, "episodes.csv"), rng.choice([3, 4]),
+                                          rng.uniform(0.05, 0.9))
             self.assertEqual(proc.returncode, -signal.SIGKILL, "the run finished before the kill")
             r = harness.ddpg("train", "--resume", run, check=True)
             self.assertIn("from ", r.stdout)
@@ -70,10 +57,7 @@ class Resume(unittest.TestCase):
         harness.ddpg("train", *RUN, "--set", "engine=reference", "--out", reference, check=True)
         run = harness.tmp("killed-reference-path")
         proc = start(run, "--set", "engine=reference")
-        wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
-        time.sleep(0.7)
-        proc.kill()
-        proc.wait()
+        harness.interrupt_mid_episode(proc, os.path.join(run, "episodes.csv"), 3, 0.5)
         self.assertEqual(proc.returncode, -signal.SIGKILL, "the run finished before the kill")
         harness.ddpg("train", "--resume", run, check=True)
         self.assert_same_as_reference(run, reference)
@@ -85,10 +69,8 @@ class Resume(unittest.TestCase):
         for sig, code in [(signal.SIGTERM, 143), (signal.SIGINT, 130)]:
             run = harness.tmp(f"stopped{code}")
             proc = start(run)
-            wait_for(os.path.join(run, "checkpoints", "checkpoint-000000000800.pt.json"), proc)
-            time.sleep(0.3)  # mid-episode: the checkpoint holds the env's state and the partial episode
-            proc.send_signal(sig)
-            proc.wait(timeout=60)
+            # Mid-episode, after the first checkpoint: the new checkpoint holds the env's state and the partial episode.
+            harness.interrupt_mid_episode(proc, os.path.join(run, "episodes.csv"), 3, 0.4, sig)
             self.assertEqual(proc.returncode, code)
             manifests = sorted(f for f in os.listdir(os.path.join(run, "checkpoints")) if f.endswith(".json"))
             self.assertGreater(manifests[-1], "checkpoint-000000000800.pt.json")
