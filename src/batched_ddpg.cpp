@@ -1,6 +1,7 @@
 #include "ddpg/batched_ddpg.h"
 
 #include <cmath>
+#include <iostream>
 
 #include <torch/torch.h>
 
@@ -57,7 +58,7 @@ torch::Tensor activate(const torch::Tensor& y, Activation a) {
 }  // namespace
 
 BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-                         torch::Device device, bool cuda_graphs)
+                         torch::Device device, GraphOptions graphs)
     : k_(static_cast<std::int64_t>(configs.size())),
       obs_(observation_size),
       act_(action_size),
@@ -101,14 +102,60 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   sum_actor_loss_ = torch::zeros({k_}, f);
   sum_q_ = torch::zeros({k_}, f);
   counts_.assign(static_cast<std::size_t>(k_), 0);
-  const torch::Device graphs = cuda_graphs ? device_ : torch::Device(torch::kCPU);  // on the CPU a call just runs
-  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(); }, graphs);
-  act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); }, graphs);
+  inputs_copied_ = std::make_unique<CopyFence>(device_);
+  observations_copied_ = std::make_unique<CopyFence>(device_);
+
+  if (!graphs.api) {
+    const bool on = c.cuda_graphs;
+    const torch::Device d = device_;
+    graphs.api = [on, d]() { return on ? cuda_graph_api(d) : nullptr; };
+  }
+  if (!graphs.warn) graphs.warn = [](const std::string& m) { std::cerr << "ddpg: warning: " << m << std::endl; };
+  // What each call writes, for the check of its first replay.
+  const auto update_state = [this] {
+    return std::vector<torch::Tensor>{actor_.flat,        actor_.exp_avg,       actor_.exp_avg_sq,   actor_.step,
+                                      critic_.flat,       critic_.exp_avg,      critic_.exp_avg_sq,  critic_.step,
+                                      actor_target_.flat, critic_target_.flat,  sum_critic_loss_,    sum_actor_loss_,
+                                      sum_q_};
+  };
+  const auto warn = graphs.warn;
+  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(); }, update_state, graphs.api(),
+                                               [warn](const std::string& m) { warn("the update: " + m); });
+  act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); },
+                                            [this] { return std::vector<torch::Tensor>{actions_out_}; }, graphs.api(),
+                                            [warn](const std::string& m) { warn("acting: " + m); });
 }
 
 BatchedDDPG::~BatchedDDPG() = default;
 
+std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::int64_t act, std::int64_t agents) {
+  // Counted per agent from the shapes make_net() and update_on_device() use (4-byte floats,
+  // 8-byte indices), then multiplied; BENCHMARKS.md compares it with what a GPU measured.
+  const std::int64_t a1 = c.actor_hidden.at(0), a2 = c.actor_hidden.at(1);
+  const std::int64_t c1 = c.critic_hidden.at(0), c2 = c.critic_hidden.at(1);
+  const std::int64_t critic_in1 = obs + (c.critic_action_layer == 1 ? act : 0);
+  const std::int64_t critic_in2 = c1 + (c.critic_action_layer == 2 ? act : 0);
+  const std::int64_t actor = obs * a1 + a1 + a1 * a2 + a2 + a2 * act + act;
+  const std::int64_t critic = critic_in1 * c1 + c1 + critic_in2 * c2 + c2 + c2 + 1;
+  const std::int64_t params = actor + critic;
+  // Trained networks: flat, grad, two moments (4 B each) and agent_of (8 B); targets: flat and agent_of.
+  const std::int64_t state = params * (4 * 4 + 8) + params * (4 + 8);
+  // Adam's and the soft update's elementwise temporaries: about 15 per parameter, 4 B each.
+  const std::int64_t temporaries = params * 15 * 4;
+  // The minibatch, and activations: each of the update's 5 forward passes keeps a layer's
+  // pre-activation and output, and the two backward passes as much again.
+  const std::int64_t n = c.batch_size;
+  const std::int64_t widths = std::max(a1 + a2, c1 + c2) + obs + act + 1;
+  const std::int64_t activations = n * widths * 2 * 5 * 2 * 4;
+  const std::int64_t minibatch = n * (2 * obs + act + 2) * 4;
+  return agents * (state + temporaries + activations + minibatch);
+}
+
 bool BatchedDDPG::update_captured() const { return update_call_->captured(); }
+
+std::string BatchedDDPG::graph_status() const {
+  return "update " + update_call_->status() + "; acting " + act_call_->status();
+}
 
 BatchedDDPG::Net BatchedDDPG::make_net(const LayerStack& stack, bool trained) const {
   Net net;
@@ -164,8 +211,10 @@ torch::Tensor BatchedDDPG::forward(const Net& net, const torch::Tensor& x, const
 }
 
 void BatchedDDPG::act(const float* observations, float* actions) {
+  observations_copied_->wait();
   std::copy_n(observations, k_ * obs_, obs_host_.data_ptr<float>());
   obs_in_.copy_(obs_host_, /*non_blocking=*/true);
+  observations_copied_->record();
   (*act_call_)();
   actions_host_.copy_(actions_out_);  // waits for the device
   std::copy_n(actions_host_.data_ptr<float>(), k_ * act_, actions);
@@ -177,10 +226,12 @@ void BatchedDDPG::act_on_device() {
 }
 
 float* BatchedDDPG::minibatch_rows(std::int64_t k) {
+  inputs_copied_->wait();  // the last update's copy out of this memory has finished
   return batch_host_.data_ptr<float>() + k * batch_size_ * batch_row_size();
 }
 
 void BatchedDDPG::update(const std::vector<bool>& updating) {
+  inputs_copied_->wait();
   auto* u = updating_host_.data_ptr<bool>();
   for (std::int64_t k = 0; k < k_; ++k) {
     u[k] = updating[static_cast<std::size_t>(k)];
@@ -188,6 +239,7 @@ void BatchedDDPG::update(const std::vector<bool>& updating) {
   }
   batch_.copy_(batch_host_, /*non_blocking=*/true);
   updating_.copy_(updating_host_, /*non_blocking=*/true);
+  inputs_copied_->record();
   (*update_call_)();
 }
 

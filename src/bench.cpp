@@ -160,8 +160,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         const std::vector<bool> all(static_cast<std::size_t>(k), true);
         const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
         rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
-                        fmt::format("BatchedDDPG{}; {:.1f} us per agent", device.is_cuda() ? ", CUDA graph replay" : "",
-                                    t * 1e6 / k)});
+                        fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / k, agents.graph_status())});
       }
     }
 

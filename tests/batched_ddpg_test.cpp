@@ -3,8 +3,11 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <optional>
+#include <stdexcept>
 
 #include "ddpg/batched_ddpg.h"
+#include "ddpg/cuda_graph.h"
 #include "ddpg/ddpg.h"
 #include "ddpg/seeding.h"
 #include "agents.h"
@@ -157,5 +160,109 @@ TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {
   EXPECT_EQ(back->update_sums().critic_loss.item<float>(), out->update_sums().critic_loss.item<float>());
 }
 
+
+// ---- the capture and its fallback, with a stand-in for CUDA's graph API -----------------------
+
+// Records the work at capture and runs it at replay, as a graph would; or fails the way a
+// capture can fail (throws), or replays something else than it recorded (a replay that disagrees).
+class StandInGraphs final : public GraphApi {
+ public:
+  enum class Fault { kNone, kCaptureThrows, kReplayDiffers };
+  explicit StandInGraphs(Fault fault, int* captures) : fault_(fault), captures_(captures) {}
+  void run(const std::function<void()>& work) override { work(); }
+  void capture(const std::function<void()>& work) override {
+    ++*captures_;
+    if (fault_ == Fault::kCaptureThrows) throw std::runtime_error("operation not permitted when stream is capturing\nmore");
+    recorded_ = work;
+  }
+  void replay() override {
+    recorded_();
+    if (fault_ == Fault::kReplayDiffers) recorded_();  // one step too many: no longer the work as it is
+  }
+  std::string name() const override { return "stand-in graphs"; }
+
+ private:
+  Fault fault_;
+  int* captures_;
+  std::function<void()> recorded_;
+};
+
+struct Trained {
+  std::vector<std::vector<torch::Tensor>> nets;  // per agent: the four networks
+  std::vector<std::string> warnings;
+  bool captured = false;
+  int captures = 0;
+  std::string status;
+};
+
+// Three agents, 8 updates (some agents idle) and acting after each, through the given graphs.
+Trained train_three(std::optional<StandInGraphs::Fault> fault) {
+  std::vector<Config> configs = {test::reference_config(1), test::reference_config(2), test::reference_config(3)};
+  for (auto& c : configs) c.batch_size = 32;
+  Trained out;
+  GraphOptions g;
+  g.warn = [&out](const std::string& m) { out.warnings.push_back(m); };
+  if (fault) g.api = [f = *fault, &out] { return std::make_unique<StandInGraphs>(f, &out.captures); };
+  BatchedDDPG agents(configs, 3, 1, torch::kCPU, g);
+  const auto data = batches(3 * 8, 32, 3, 1, 7);
+  std::vector<float> obs = {0.1f, -0.2f, 0.3f, 0.5f, 0.4f, -1.0f, 0.0f, 0.9f, 0.2f}, acts(3);
+  for (int u = 0; u < 8; ++u) {
+    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], agents.minibatch_rows(k));
+    agents.update({true, u % 3 != 1, u > 2});
+    agents.act(obs.data(), acts.data());
+    obs[0] = acts[0];
+  }
+  for (int k = 0; k < 3; ++k) {
+    auto a = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1);
+    agents.copy_agent(k, *a);
+    out.nets.push_back(test::nets(*a));
+  }
+  out.captured = agents.update_captured();
+  out.status = agents.graph_status();
+  return out;
+}
+
+void expect_same_training(const Trained& a, const Trained& b) {
+  for (std::size_t k = 0; k < a.nets.size(); ++k)
+    for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(a.nets[k][i], b.nets[k][i])) << "agent " << k << " net " << i;
+}
+
+TEST(GraphedCall, ACapturedUpdateTrainsExactlyAsTheUpdateRunAsItIs) {
+  const Trained eager = train_three(std::nullopt);
+  EXPECT_FALSE(eager.captured);
+  EXPECT_NE(eager.status.find("run as it is"), std::string::npos) << eager.status;
+  const Trained graphed = train_three(StandInGraphs::Fault::kNone);
+  EXPECT_TRUE(graphed.captured);
+  EXPECT_EQ(graphed.captures, 2);  // the update and acting, once each
+  EXPECT_TRUE(graphed.warnings.empty());
+  EXPECT_NE(graphed.status.find("stand-in graphs: captured, checked, replayed"), std::string::npos) << graphed.status;
+  expect_same_training(graphed, eager);
+}
+
+TEST(GraphedCall, AFailedCaptureFallsBackWithOneWarningAndTrainingGoesOn) {
+  const Trained eager = train_three(std::nullopt);
+  const Trained failed = train_three(StandInGraphs::Fault::kCaptureThrows);
+  EXPECT_FALSE(failed.captured);
+  EXPECT_EQ(failed.captures, 2);  // tried once per call, never again
+  ASSERT_EQ(failed.warnings.size(), 2u);  // the update's and acting's, one line each
+  for (const auto& w : failed.warnings) {
+    EXPECT_NE(w.find("stand-in graphs off, the capture failed: operation not permitted when stream is capturing"),
+              std::string::npos) << w;
+    EXPECT_EQ(w.find('\n'), std::string::npos) << w;
+  }
+  EXPECT_EQ(failed.warnings[0].rfind("the update: ", 0), 0u) << failed.warnings[0];
+  EXPECT_NE(failed.status.find("run as it is: stand-in graphs off"), std::string::npos) << failed.status;
+  expect_same_training(failed, eager);  // the step of the failed capture happened once, as it is
+}
+
+TEST(GraphedCall, AReplayThatDisagreesWithTheUpdateAsItIsIsDiscarded) {
+  const Trained eager = train_three(std::nullopt);
+  const Trained wrong = train_three(StandInGraphs::Fault::kReplayDiffers);
+  EXPECT_FALSE(wrong.captured);
+  ASSERT_EQ(wrong.warnings.size(), 1u) << "acting is idempotent: replaying it twice agrees";
+  EXPECT_NE(wrong.warnings[0].find("the update: stand-in graphs off, the first replay differs from the work run as it is"),
+            std::string::npos) << wrong.warnings[0];
+  expect_same_training(wrong, eager);
+}
 }  // namespace
 }  // namespace ddpg

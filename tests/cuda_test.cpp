@@ -4,9 +4,16 @@
 #include <torch/torch.h>
 
 #include "ddpg/batched_ddpg.h"
+#include "ddpg/cuda_graph.h"
 #include "ddpg/ddpg.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/policy.h"
+#include "ddpg/rollout.h"
+#include "ddpg/run_directory.h"
 #include "ddpg/seeding.h"
+#include "ddpg/trainer.h"
 #include "agents.h"
+#include "test_util.h"
 
 namespace ddpg {
 namespace {
@@ -27,7 +34,12 @@ void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
 TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   REQUIRE_CUDA();
   const std::vector<Config> configs = {test::reference_config(1), test::reference_config(2)};
-  BatchedDDPG graphed(configs, 3, 1, torch::kCUDA), eager(configs, 3, 1, torch::kCUDA, /*cuda_graphs=*/false);
+  std::vector<Config> eager_configs = configs;
+  for (auto& c : eager_configs) c.cuda_graphs = false;
+  std::vector<std::string> warnings;
+  GraphOptions g;
+  g.warn = [&](const std::string& m) { warnings.push_back(m); };
+  BatchedDDPG graphed(configs, 3, 1, torch::kCUDA, g), eager(eager_configs, 3, 1, torch::kCUDA);
   for (int u = 0; u < 12; ++u) {
     for (int k = 0; k < 2; ++k) {
       fill_rows(graphed, k, static_cast<std::uint64_t>(100 * u + k));
@@ -37,8 +49,10 @@ TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
     graphed.update(on);
     eager.update(on);
   }
-  EXPECT_TRUE(graphed.update_captured());
+  EXPECT_TRUE(graphed.update_captured()) << graphed.graph_status();
+  EXPECT_TRUE(warnings.empty()) << warnings.front();
   EXPECT_FALSE(eager.update_captured());
+  EXPECT_NE(eager.graph_status().find("run as it is"), std::string::npos) << eager.graph_status();
   bool bitwise = true;
   for (int k = 0; k < 2; ++k) {
     auto a = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1), b = test::agent_of(configs[static_cast<std::size_t>(k)], 3, 1);
@@ -88,21 +102,89 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
   }
 }
 
+// A real CUDA capture that fails (the work waits for the host, which a graph cannot record) ends
+// the capture, warns once, and leaves the stream usable: later work, and the fallback, run.
+TEST(Cuda, AFailedCaptureEndsTheCaptureAndFallsBack) {
+  REQUIRE_CUDA();
+  auto x = torch::zeros({4}, torch::kCUDA);
+  double seen = 0;
+  std::vector<std::string> warnings;
+  GraphedCall call([&] { x.add_(1); seen = x.sum().item<double>(); }, [&] { return std::vector<torch::Tensor>{x}; },
+                   cuda_graph_api(torch::kCUDA), [&](const std::string& m) { warnings.push_back(m); }, 1);
+  for (int i = 0; i < 4; ++i) call();
+  EXPECT_FALSE(call.captured());
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("CUDA graphs off, the capture failed: "), std::string::npos) << warnings[0];
+  EXPECT_EQ(seen, 16.0);  // four calls, each adding 1 to 4 values: the failed capture's call counted once
+  EXPECT_EQ(x.sum().item<double>(), 16.0);
+  auto y = torch::ones({8}, torch::kCUDA) * 2;  // the device still works after the failed capture
+  EXPECT_EQ(y.sum().item<double>(), 16.0);
+}
+
+// A single run on CUDA trains through the trainer (a batched group of one, its update and acting
+// CUDA graphs), and its exported actor.pt, run by `ddpg eval`'s code on the CPU from the run's
+// seed, repeats the run's final test episodes: same starts, same actions up to float rounding.
 TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
   REQUIRE_CUDA();
-  // DDPG's reference update on CUDA (engine = "reference") still works, eagerly.
   Config c = test::reference_config(3);
+  c.engine = "auto";
   c.device = "cuda";
+  c.episodes = 4;
+  c.test_episodes = 3;
+  c.test_every = 0;
+  const std::string dir = test::temp_dir("cuda_single_run") + "/run";
+  std::vector<std::string> warnings;
+  TrainOptions options;
+  options.observer.on_warning = [&](int, const std::string& m) { warnings.push_back(m); };
+  const TrainResult r = train(c, dir, options);
+  EXPECT_TRUE(warnings.empty()) << warnings.front();
+  ASSERT_EQ(r.episodes, 4);
+  const RunSummary summary = read_run_summary(dir);
+  ASSERT_EQ(summary.final_test_returns.size(), 3u);
+  Policy policy = Policy::load(dir + "/actor.pt");
+  auto env = make_env(c.env);
+  for (int i = 0; i < 3; ++i) {
+    const ActionFn act = [&](const float* s, double* a) {
+      const auto out = policy.act(std::vector<float>(s, s + env->observation_size()));
+      std::copy(out.begin(), out.end(), a);
+    };
+    const EpisodeResult e = rollout(*env, test_episode_seed(c.seed, i), act);
+    const double trained = summary.final_test_returns[static_cast<std::size_t>(i)];
+    EXPECT_NEAR(e.total_reward, trained, 1e-6 * std::abs(trained)) << "test episode " << i;
+    EXPECT_EQ(e.length, 200);
+  }
+  EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);
+}
+
+// DDPG's reference update (engine = "reference") still runs on CUDA, eagerly: from the same start
+// and minibatch it changes the networks as the CPU reference does, up to float rounding.
+TEST(Cuda, TheReferenceUpdateRunsEagerlyOnCuda) {
+  REQUIRE_CUDA();
+  Config c = test::reference_config(3);
+  auto cpu = test::agent_of(c, 3, 1);
+  c.device = "cuda";
+  torch::manual_seed(derive_seed(c.seed, kTorchInit));  // the CPU agent's initial weights
   DDPG agent(c, 3, 1, torch::kCUDA);
   EXPECT_FALSE(agent.uses_cpu_engine());
+  const auto start = test::nets(agent);
+  for (std::size_t i = 0; i < 4; ++i) ASSERT_TRUE(torch::equal(start[i], test::nets(*cpu)[i]));
   torch::manual_seed(0);
-  const Batch b{torch::randn({256, 3}).cuda(), torch::rand({256, 1}).cuda(), torch::randn({256, 1}).cuda(),
-                torch::randn({256, 3}).cuda(), torch::zeros({256, 1}).cuda()};
-  agent.update(b);
+  const Batch b{torch::randn({256, 3}), torch::rand({256, 1}), torch::randn({256, 1}), torch::randn({256, 3}),
+                torch::zeros({256, 1})};
+  cpu->update(b);
+  agent.update({b.states.cuda(), b.actions.cuda(), b.rewards.cuda(), b.next_states.cuda(), b.terminals.cuda()});
   EXPECT_EQ(agent.take_update_stats().updates, 1);
-  float obs[3] = {0.1f, 0.2f, 0.3f}, a = 0;
+  const auto ours = test::nets(agent), ref = test::nets(*cpu);
+  for (std::size_t i = 0; i < 4; ++i) {
+    const double moved = (ref[i] - start[i]).norm().item<double>();
+    EXPECT_GT(moved, 0.0);
+    EXPECT_LE((ours[i] - ref[i]).norm().item<double>(), 2.5e-3 * moved + 6 * 0x1.0p-24 * ref[i].norm().item<double>())
+        << "network " << i;
+  }
+  float obs[3] = {0.1f, 0.2f, 0.3f}, a = 0, a_cpu = 0;
   agent.act(obs, &a);
-  EXPECT_TRUE(std::isfinite(a));
+  cpu->act(obs, &a_cpu);
+  EXPECT_NEAR(a, a_cpu, 1e-4);
 }
 
 }  // namespace

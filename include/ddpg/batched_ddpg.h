@@ -12,7 +12,9 @@
 // weights a single run of that seed builds, and copy_agent() / load_agent()
 // move it to and from an ordinary DDPG, whose checkpoints and files it uses.
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include <torch/optim/adam.h>
@@ -24,7 +26,18 @@
 
 namespace ddpg {
 
+class CopyFence;
+class GraphApi;
 class GraphedCall;
+
+// How a BatchedDDPG captures its update and acting (cuda_graph.h).
+struct GraphOptions {
+  // The graph API of each captured call; empty: CUDA's, where the device is CUDA and the config's
+  // cuda_graphs is on. Tests pass a stand-in to exercise the fallback without a GPU.
+  std::function<std::unique_ptr<GraphApi>()> api;
+  // Where the one warning goes when a capture is given up; empty: a line on stderr.
+  std::function<void(const std::string&)> warn;
+};
 
 // Adam (torch::optim::Adam's formula: L2 weight decay into the gradient) on K
 // agents' parameters, all in one tensor p, element i belonging to agent
@@ -39,16 +52,17 @@ class BatchedDDPG {
  public:
   // One agent per config; they differ at most in what the update does not see
   // (seed, noise, budgets). Agent k starts from the weights of a single run of configs[k].
-  // cuda_graphs = false runs every update as it is (for comparing the two).
+  // configs[0].cuda_graphs = false runs every update and action as it is.
   BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-              torch::Device device, bool cuda_graphs = true);
+              torch::Device device, GraphOptions graphs = {});
   ~BatchedDDPG();
   BatchedDDPG(const BatchedDDPG&) = delete;
   BatchedDDPG& operator=(const BatchedDDPG&) = delete;
 
   std::int64_t size() const { return k_; }
-  // Whether the update runs as a replayed CUDA graph by now.
+  // Whether the update runs as a replayed CUDA graph by now, and which path runs and why.
   bool update_captured() const;
+  std::string graph_status() const;
   torch::Device device() const { return device_; }
 
   // mu(s) of every agent for one observation each: observations [K, obs], actions [K, act], host memory.
@@ -67,6 +81,12 @@ class BatchedDDPG {
   void load_agent(std::int64_t k, const DDPG& from);
 
   std::int64_t batch_row_size() const { return 2 * obs_ + act_ + 2; }
+
+  // An estimate of the bytes that `agents` agents of this config hold on their device while they
+  // train: parameters, gradients, Adam's moments, the targets, the per-element agent indices, the
+  // minibatches, and the update's intermediate tensors (which a CUDA graph keeps). It errs high.
+  static std::int64_t device_bytes(const Config& config, std::int64_t observation_size, std::int64_t action_size,
+                                   std::int64_t agents);
 
  private:
   struct Layer {
@@ -103,6 +123,7 @@ class BatchedDDPG {
   torch::Tensor batch_host_, updating_host_, obs_host_, actions_host_;
   torch::Tensor sum_critic_loss_, sum_actor_loss_, sum_q_;  // [K] running sums, on the device
   std::vector<std::int64_t> counts_;                         // updates per agent since its stats were taken
+  std::unique_ptr<CopyFence> inputs_copied_, observations_copied_;  // guard the pinned host copies
   std::unique_ptr<GraphedCall> update_call_, act_call_;
 };
 
