@@ -6,6 +6,7 @@
 #endif
 
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 #include <string>
 
@@ -15,6 +16,10 @@
 #include <torch/version.h>
 
 #include "ddpg/cpu_engine.h"
+#ifdef DDPG_HAVE_CUDA
+#include <c10/cuda/CUDAGuard.h>
+#include <cuda_runtime_api.h>
+#endif
 #ifdef DDPG_HAVE_OPENBLAS
 #include <cblas.h>
 #endif
@@ -82,11 +87,19 @@ std::string describe_build() {
   s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
        (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
 #ifdef DDPG_HAVE_BLAS
-  s += "update: the CPU engine on the CPU (" + cpu_engine_build_description() +
-       "); the reference (autograd + torch::optim::Adam) on CUDA or with engine = \"reference\"\n";
+  s += "update on the CPU: the CPU engine (" + cpu_engine_build_description() +
+       "); the reference (autograd + torch::optim::Adam) with engine = \"reference\"\n";
 #else
-  s += "update: the reference (autograd + torch::optim::Adam) everywhere: the CPU engine is " +
+  s += "update on the CPU: the reference (autograd + torch::optim::Adam): the CPU engine is " +
        cpu_engine_build_description() + "\n";
+#endif
+#ifdef DDPG_HAVE_CUDA
+  s += "update on CUDA: BatchedDDPG (a single run is a group of one), its update and acting replayed as CUDA "
+       "graphs (cuda_graphs = true; a capture that fails or whose first replay disagrees falls back to the eager "
+       "batched update, with a warning); cuda_graphs = false runs it eagerly; engine = \"reference\" runs a single "
+       "run's reference update eagerly\n";
+#else
+  s += "update on CUDA: none, this LibTorch has no CUDA\n";
 #endif
   return s;
 }
@@ -127,6 +140,28 @@ torch::Device resolve_device(const std::string& name) {
     return device;
   }
   throw std::invalid_argument("unknown device '" + name + "' (use cpu, cuda, cuda:N or auto)");
+}
+
+std::int64_t host_memory_available() {
+  std::ifstream in("/proc/meminfo");
+  std::string key;
+  std::int64_t kib = 0;
+  std::string unit;
+  while (in >> key >> kib >> unit)
+    if (key == "MemAvailable:") return kib * 1024;
+  return -1;
+}
+
+std::int64_t device_memory_free(const torch::Device& device) {
+#ifdef DDPG_HAVE_CUDA
+  if (device.is_cuda()) {
+    const c10::cuda::CUDAGuard guard(device);
+    std::size_t free = 0, total = 0;
+    if (cudaMemGetInfo(&free, &total) == cudaSuccess) return static_cast<std::int64_t>(free);
+    return -1;
+  }
+#endif
+  return device.is_cpu() ? host_memory_available() : -1;
 }
 
 }  // namespace ddpg

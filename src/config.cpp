@@ -37,12 +37,14 @@ const std::vector<Field>& fields() {
       {"device", &Config::device, "cpu, cuda, cuda:N or auto", "report: --cuda off"},
       {"threads", &Config::threads, "LibTorch intra-op threads (1 is fastest for these nets)", "measured, BENCHMARKS.md"},
       {"engine", &Config::engine, "update path: auto (the CPU engine where it applies) or reference (autograd)", "ours: cpu_engine.h"},
+      {"cuda_graphs", &Config::cuda_graphs, "on CUDA, replay the batched update and acting as CUDA graphs (false: run them eagerly)", "ours: cuda_graph.h"},
       {"episodes", &Config::episodes, "training episodes after the warm-up", "report main.py --episode 100 (figures: 300)"},
       {"warmup_episodes", &Config::warmup_episodes, "episodes of uniform random actions, stored, no updates", "report main.py --warm-episode 2"},
       {"test_episodes", &Config::test_episodes, "noise-free test episodes at each evaluation", "report main.py --test-episode 10"},
       {"test_every", &Config::test_every, "evaluate every K training episodes (0: only at the end)", "ours"},
       {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
       {"keep_checkpoints", &Config::keep_checkpoints, "how many recent checkpoints to keep", "ours"},
+      {"keep_best", &Config::keep_best, "also keep the policy of the best test mean: agent_best.pt, actor_best.pt", "ours"},
       {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1 or 2)", "report: 1; paper: 2"},
@@ -318,7 +320,7 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 
 bool resume_may_change(const std::string& key) {
   return key == "episodes" || key == "checkpoint_every" || key == "keep_checkpoints" || key == "device" ||
-         key == "threads" || key == "engine";
+         key == "threads" || key == "engine" || key == "cuda_graphs";
 }
 
 std::string value_text(const Config& c, const std::string& key) {

@@ -12,9 +12,10 @@
 
 namespace ddpg {
 
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(RunSummary, env, noise, seed, episodes, total_steps, final_test_returns,
-                                   final_test_mean, final_test_std, wall_seconds, train_steps_per_second, device,
-                                   threads)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunSummary, env, noise, seed, episodes, total_steps,
+                                                final_test_returns, final_test_mean, final_test_std, wall_seconds,
+                                                train_steps_per_second, device, threads, best_test_mean,
+                                                best_after_episode, best_total_steps)
 
 namespace {
 
@@ -83,6 +84,11 @@ void RunDirectory::finish(const DDPG& agent, const ActionMap& actions, const Pol
   agent.save(path("agent.pt"));
   export_actor(agent.actor, actions, metadata, path("actor.pt"));
   write_file_atomically(path("summary.json"), nlohmann::json(summary).dump(2) + "\n");
+}
+
+void RunDirectory::save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata) {
+  agent.save(path("agent_best.pt"));
+  export_actor(agent.actor, actions, metadata, path("actor_best.pt"));
 }
 
 }  // namespace ddpg

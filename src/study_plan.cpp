@@ -73,13 +73,18 @@ std::vector<Unit> group_units(const Study& study, const std::vector<Task*>& todo
     if (gpus < 1) throw UsageError("study --device cuda: no CUDA device is visible");
   }
   std::error_code ec;
-  fs::create_directories(out / "groups", ec);
   std::vector<Unit> units;
   for (std::size_t g = 0; g < groups.size(); ++g) {
     Unit u;
     u.name = fmt::format("group{}_{}", g, groups[g].front()->run->config.env);
     const std::string device = options.device == "cuda" ? fmt::format("cuda:{}", g % static_cast<std::size_t>(gpus))
                                                         : options.device;
+    Config first = groups[g].front()->run->config;
+    first.device = device;
+    std::int64_t replay = 0;
+    for (const Task* t : groups[g]) replay += t->run->config.buffer_size;
+    check_group_fits(first, static_cast<std::int64_t>(groups[g].size()), replay);  // before any file is written
+    fs::create_directories(out / "groups", ec);
     std::vector<GroupEntry> entries;
     for (Task* t : groups[g]) {
       entries.push_back({"../" + t->run->dir, "../" + write_run_config(study, *t, out, device)});

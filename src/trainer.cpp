@@ -1,5 +1,7 @@
 #include "ddpg/trainer.h"
 
+#include <sys/resource.h>
+
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -41,17 +43,23 @@ struct Progress {
   std::vector<double> final_returns;
   std::vector<float> observation;
   std::string config_toml;  // the run's config: a resume may change only some keys
+  // keep_best: the best test mean so far and the training episode after which it came (-1: none yet).
+  double best_test_mean = 0;
+  int best_after_episode = -1;
+  std::int64_t best_total_steps = 0;
 };
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(Progress, episode, in_episode, env_seeded, total_steps, warmup_steps,
-                                   episode_return, episode_length, eps, wall_seconds, final_returns, observation,
-                                   config_toml)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Progress, episode, in_episode, env_seeded, total_steps, warmup_steps,
+                                                episode_return, episode_length, eps, wall_seconds, final_returns,
+                                                observation, config_toml, best_test_mean, best_after_episode,
+                                                best_total_steps)
 
 // A resumed run may change only the keys resume_may_change() allows.
 void refuse_changes(const Config& original, const Config& now, const std::string& what) {
   for (const auto& key : differing_keys(original, now)) {
     if (resume_may_change(key)) continue;
     throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
-                                 "checkpoint_every, keep_checkpoints, device, threads and engine may change",
+                                 "checkpoint_every, keep_checkpoints, device, threads, engine and cuda_graphs may "
+                                 "change",
                                  what, key, value_text(original, key)));
   }
 }
@@ -105,8 +113,12 @@ class OneAgent final : public Agents {
 // memory, and a CPU agent through which one run's agent is tested, saved and loaded.
 class BatchedAgents final : public Agents {
  public:
-  BatchedAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device)
-      : batched_(configs, obs, act, device), obs_(obs), act_(act), batch_size_(configs.front().batch_size) {
+  BatchedAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device,
+                const TrainObserver& observer)
+      : batched_(configs, obs, act, device, graph_options(observer)),
+        obs_(obs),
+        act_(act),
+        batch_size_(configs.front().batch_size) {
     Config cpu = configs.front();
     cpu.device = "cpu";
     cpu.engine = "auto";
@@ -152,6 +164,13 @@ class BatchedAgents final : public Agents {
   }
 
  private:
+  // A capture given up is the observer's warning (the group's, not one run's).
+  static GraphOptions graph_options(const TrainObserver& observer) {
+    GraphOptions g;
+    if (observer.on_warning) g.warn = [w = observer.on_warning](const std::string& m) { w(0, m); };
+    return g;
+  }
+
   BatchedDDPG batched_;
   std::int64_t obs_, act_;
   int batch_size_;
@@ -280,9 +299,14 @@ class Run {
       result.final_test_mean = s.mean;
       result.final_test_std = s.std;
     }
-    const RunSummary summary{config_.env, config_.noise, config_.seed, config_.episodes, p_.total_steps,
-                             p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
-                             result.steps_per_second, device, config_.threads};
+    RunSummary summary{config_.env, config_.noise, config_.seed, config_.episodes, p_.total_steps,
+                       p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
+                       result.steps_per_second, device, config_.threads};
+    if (p_.best_after_episode >= 0) {
+      summary.best_test_mean = p_.best_test_mean;
+      summary.best_after_episode = p_.best_after_episode;
+      summary.best_total_steps = p_.best_total_steps;
+    }
     files_.finish(agents.final_agent(index_), actions_,
                   policy_metadata(config_, env_->spec(), p_.total_steps, config_.episodes, result.final_test_mean),
                   summary);
@@ -328,6 +352,15 @@ class Run {
       files_.record_test_episode(after_episode, p_.total_steps, i, e);
       p_.final_returns.push_back(e.total_reward);
     }
+    // keep_best: this policy is kept when its test mean beats every earlier one (the first always does).
+    if (!config_.keep_best || p_.final_returns.empty()) return;
+    const double mean = summarize(p_.final_returns).mean;
+    if (p_.best_after_episode >= 0 && !(mean > p_.best_test_mean)) return;
+    p_.best_test_mean = mean;
+    p_.best_after_episode = after_episode;
+    p_.best_total_steps = p_.total_steps;
+    files_.save_best(agent, actions_,
+                     policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, mean));
   }
 
   std::vector<CheckpointPart> checkpoint_parts(Agents& agents) {
@@ -463,14 +496,15 @@ std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agen
   return results;
 }
 
-std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool batched, const torch::Device& device) {
+std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool batched, const torch::Device& device,
+                                    const TrainObserver& observer) {
   const auto env = make_env(configs.front().env);
   const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
   if (!batched) {
     torch::manual_seed(derive_seed(configs.front().seed, kTorchInit));  // the networks' initial weights
     return std::make_unique<OneAgent>(configs.front(), obs, act, device);
   }
-  return std::make_unique<BatchedAgents>(configs, obs, act, device);  // each agent from its own seed's stream
+  return std::make_unique<BatchedAgents>(configs, obs, act, device, observer);  // each agent from its own seed's stream
 }
 
 void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch& found) {
@@ -483,7 +517,7 @@ bool single_run_batched(const Config& c, const torch::Device& device) { return d
 
 TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {
   const torch::Device device = resolve_device(config.device);
-  auto agents = make_agents({config}, single_run_batched(config, device), device);
+  auto agents = make_agents({config}, single_run_batched(config, device), device, options.observer);
   std::vector<std::unique_ptr<Run>> runs;
   if (!resuming) {
     runs.push_back(std::make_unique<Run>(0, config, RunDirectory::create(run_dir, config)));
@@ -508,6 +542,46 @@ TrainResult train_one(const Config& config, const std::string& run_dir, bool res
 }
 
 }  // namespace
+
+void check_group_fits(const Config& c, std::int64_t runs, std::int64_t replay_transitions) {
+  const torch::Device device = resolve_device(c.device);
+  const auto env = make_env(c.env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  auto gb = [](std::int64_t bytes) { return fmt::format("{:.1f} GB", static_cast<double>(bytes) / 1e9); };
+  const std::int64_t on_device = BatchedDDPG::device_bytes(c, obs, act, runs);
+  // The replay rows (s, a, r, s', terminal as float32), the pinned minibatches, and per run its
+  // envs, noise, CSV writers and bookkeeping: 64 KB, measured as a few KB and kept generous.
+  const std::int64_t row = (2 * obs + act + 2) * 4;
+  std::int64_t on_host = replay_transitions * row + runs * (c.batch_size * row + 64 * 1024);
+  if (device.is_cpu()) on_host += on_device;
+  const std::string what = fmt::format("a group of {} runs ({}, {})", runs, c.env, c.preset);
+  const std::int64_t host = host_memory_available();
+  if (host >= 0 && on_host > host)
+    throw UsageError(fmt::format("{} needs about {} of host memory{}, and this machine has {} available: train fewer "
+                                 "runs at once",
+                                 what, gb(on_host),
+                                 device.is_cpu() ? "" : fmt::format(" for its replay memory ({} transitions)", replay_transitions),
+                                 gb(host)));
+  if (!device.is_cpu()) {
+    const std::int64_t free = device_memory_free(device);
+    if (free >= 0 && on_device > free)
+      throw UsageError(fmt::format("{} needs about {} on {}, which has {} free: train fewer runs at once", what,
+                                   gb(on_device), device.str(), gb(free)));
+  }
+  // Each run keeps episodes.csv, eval.csv and its directory's lock open while the group trains.
+  rlimit files{};
+  if (::getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur != RLIM_INFINITY) {
+    const auto needed = static_cast<rlim_t>(3 * runs + 256);
+    if (needed > files.rlim_cur && needed <= files.rlim_max) {
+      files.rlim_cur = needed;  // raise the soft limit as far as needed, up to the hard one
+      ::setrlimit(RLIMIT_NOFILE, &files);
+    } else if (needed > files.rlim_cur) {
+      throw UsageError(fmt::format("{} keeps about {} files open, and this process may open {} (ulimit -n): train "
+                                   "fewer runs at once",
+                                   what, needed, files.rlim_max));
+    }
+  }
+}
 
 std::string group_key(const Config& c) {
   std::string key;
@@ -546,13 +620,16 @@ TrainResult resume(const std::string& run_dir, const Config& config, const Train
 
 std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const TrainOptions& options) {
   if (group.empty()) throw UsageError("a group needs at least one run");
+  std::int64_t replay_transitions = 0;
   for (const auto& r : group) {
     validate(r.config, r.dir);
     if (group_key(r.config) != group_key(group.front().config))
       throw UsageError(fmt::format("runs '{}' and '{}' cannot train as one group: they differ in a key the update "
                                    "sees ({})",
                                    group.front().dir, r.dir, group_key(r.config)));
+    replay_transitions += r.config.buffer_size;
   }
+  check_group_fits(group.front().config, static_cast<std::int64_t>(group.size()), replay_transitions);
   configure_runtime(group.front().config.threads);
   const torch::Device device = resolve_device(group.front().config.device);
   std::vector<Config> configs;
@@ -581,7 +658,7 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
                                          latest[k].empty() ? RunDirectory::create(r.dir, r.config)
                                                            : RunDirectory::reopen(r.dir)));
   }
-  auto agents = make_agents(configs, /*batched=*/true, device);
+  auto agents = make_agents(configs, /*batched=*/true, device, options.observer);
   std::vector<bool> done(group.size(), false);
   for (std::size_t k = 0; k < group.size(); ++k) {
     if (latest[k].empty()) continue;

@@ -115,6 +115,15 @@ class Group(unittest.TestCase):
         for seed in (1, 2, 3):
             same_run(self, os.path.join(self.group, f"seed{seed}"), os.path.join(out, f"seed{seed}"))
 
+    def test_a_group_that_cannot_fit_is_refused_before_anything_is_written(self):
+        out = harness.tmp("huge")
+        r = harness.ddpg("train", "--seeds", "1-1000000", "--out", out, timeout=60)
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+        self.assertRegex(r.stderr, r"a group of 1000000 runs \(Pendulum-v1, report\) needs about [\d.]+ GB of host "
+                                   r"memory, and this machine has [\d.]+ GB available: train fewer runs at once")
+        self.assertFalse(os.path.exists(out), "the refused group wrote files")
+
     def test_bad_input(self):
         out = ["--out", harness.tmp("bad")]
         cases = [(["--seeds", "3-1", *out], "runs backwards"), (["--seeds", "1,x", *out], "is not a list"),

@@ -6,6 +6,7 @@ import csv
 import glob
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -219,13 +220,23 @@ class BatchedStudy(unittest.TestCase):
             self.assertEqual(open(a, "rb").read(), open(os.path.join(solo, "seed2", name), "rb").read(), name)
 
     def test_cuda_without_a_gpu_is_one_line(self):
+        version = harness.ddpg("--version", check=True).stdout
+        m = re.search(r"CUDA yes \((\d+) device", version)
+        if m and int(m.group(1)) > 0:
+            self.skipTest(f"{m.group(1)} CUDA device(s) visible here: --device cuda is not refused")
         spec = write(harness.tmp("nogpu.toml"), TINY)
-        r = harness.ddpg("study", "--config", spec, "--out", harness.tmp("nogpu"), "--device", "cuda")
+        out = harness.tmp("nogpu")
+        r = harness.ddpg("study", "--config", spec, "--out", out, "--device", "cuda")
         self.assertEqual(r.returncode, 2)
         self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
         self.assertIn("cuda", r.stderr)
-        r = harness.ddpg("study", "--config", spec, "--out", harness.tmp("nogpu"), "--device", "tpu")
+        self.assertFalse(os.path.exists(out), "a refused study wrote its directory")
+
+    def test_an_unknown_device_is_one_line(self):
+        spec = write(harness.tmp("tpu.toml"), TINY)
+        r = harness.ddpg("study", "--config", spec, "--out", harness.tmp("tpu"), "--device", "tpu")
         self.assertEqual(r.returncode, 2)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
         self.assertIn("neither cpu nor cuda", r.stderr)
 
 
@@ -242,7 +253,10 @@ class BadStudyFiles(unittest.TestCase):
         ("seeds = [1\n", "line"),
         ("seeds = [1]\n[set]\ntest_episodes = 0\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "'test_episodes' must be at least 1"),
         ("name = 'bad'\nextra = 2\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n" + SOLVED, "unknown key 'extra'"),
-        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "Pendulum-v1 has no reward threshold"),
+        ("seeds = [1]\n[[sweep]]\nenv = 'Pendulum-v1'\n", "a sweep needs a key to vary"),
+        ("seeds = [1]\n[[sweep]]\ntau = [0.1]\nseed = 2\n", "'seed' cannot be a sweep key"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[[sweep]]\nenv = 'Pendulum-v1'\ntau = [0.1]\n",
+         "the sweep's base arm 'Pendulum-v1_ou' is also an arm of a [[grid]]"),
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[success_threshold]\n'Pendulum-v2' = 1\n", "unknown environment 'Pendulum-v2'"),
     ]
 

@@ -1,6 +1,7 @@
 #pragma once
 // What this build runs on: LibTorch version, CUDA, BLAS, threads; and the one
 // place where the device and the thread counts are chosen.
+#include <cstdint>
 #include <string>
 
 #include <torch/types.h>
@@ -31,5 +32,10 @@ void configure_runtime(int threads);
 // "cpu", "cuda", "cuda:N" or "auto" (CUDA when available, else CPU). Throws
 // std::invalid_argument naming the problem when CUDA is asked for but absent.
 torch::Device resolve_device(const std::string& name);
+
+// Memory a run can still take: the host's (MemAvailable) and a CUDA device's (free bytes now).
+// -1 when it cannot be read.
+std::int64_t host_memory_available();
+std::int64_t device_memory_free(const torch::Device& device);
 
 }  // namespace ddpg

@@ -19,6 +19,7 @@ struct Config {
   std::string device = "cpu";
   int threads = 1;
   std::string engine = "auto";  // auto: the CPU engine where it applies (cpu_engine.h); reference
+  bool cuda_graphs = true;      // on CUDA: the batched update and acting replayed as CUDA graphs (cuda_graph.h)
 
   // Budget
   int episodes = 100;
@@ -27,6 +28,7 @@ struct Config {
   int test_every = 10;
   int checkpoint_every = 10;  // episodes; 0 = only at the end
   int keep_checkpoints = 2;
+  bool keep_best = false;  // also keep the policy with the best noise-free test mean (agent_best.pt, actor_best.pt)
 
   // Networks
   std::vector<std::int64_t> actor_hidden = {256, 64};

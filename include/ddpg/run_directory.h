@@ -28,6 +28,10 @@ struct RunSummary {
   double wall_seconds = 0, train_steps_per_second = 0;
   std::string device;
   int threads = 1;
+  // keep_best: the best noise-free test mean and the training episode (0-based) after which it came; -1: not kept.
+  double best_test_mean = 0;
+  int best_after_episode = -1;
+  std::int64_t best_total_steps = 0;
 };
 // A finished run's summary.json; Error naming the file when it is missing or unreadable.
 RunSummary read_run_summary(const std::string& run_dir);
@@ -58,6 +62,8 @@ class RunDirectory {
   CheckpointPart checkpoint_part();
   // agent.pt, actor.pt (TorchScript, policy.h) and summary.json.
   void finish(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata, const RunSummary& summary);
+  // keep_best: agent_best.pt and actor_best.pt, the networks and policy of the best test mean so far.
+  void save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata);
 
   std::string path(const std::string& name) const;
   const std::string& dir() const { return dir_; }

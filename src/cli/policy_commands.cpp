@@ -71,18 +71,22 @@ int run_eval(const EvalArgs& args) {
 
 struct ExportArgs {
   std::string run, out;
+  bool best = false;
 };
 
 int run_export(const ExportArgs& args) {
   namespace fs = std::filesystem;
   const fs::path dir(args.run);
-  for (const char* f : {"config.toml", "agent.pt"})
-    if (!fs::exists(dir / f)) throw Error(fmt::format("'{}' is not a run directory (no {})", args.run, f));
+  if (!fs::exists(dir / "config.toml")) throw Error(fmt::format("'{}' is not a run directory (no config.toml)", args.run));
+  const std::string networks = args.best ? "agent_best.pt" : "agent.pt";
+  if (!fs::exists(dir / networks))
+    throw Error(args.best ? fmt::format("'{}' has no agent_best.pt (train with keep_best = true)", args.run)
+                          : fmt::format("'{}' is not a run directory (no agent.pt)", args.run));
   const Config config = load_config_file((dir / "config.toml").string());
   auto env = make_env(config.env);
   DDPG agent(config, static_cast<std::int64_t>(env->observation_size()), static_cast<std::int64_t>(env->action_size()),
              torch::kCPU);
-  agent.load((dir / "agent.pt").string());
+  agent.load((dir / networks).string());
   // A run stopped before its end has no summary yet: the policy says 0 steps, as it was exported mid-run.
   std::int64_t steps = 0;
   int episodes = 0;
@@ -92,9 +96,14 @@ int run_export(const ExportArgs& args) {
     steps = s.total_steps;
     episodes = s.episodes;
     final_return = s.final_test_mean;
+    if (args.best && s.best_after_episode >= 0) {
+      steps = s.best_total_steps;
+      episodes = s.best_after_episode + 1;
+      final_return = s.best_test_mean;
+    }
   }
   const PolicyMetadata meta = policy_metadata(config, env->spec(), steps, episodes, final_return);
-  const std::string out = args.out.empty() ? (dir / "actor.pt").string() : args.out;
+  const std::string out = args.out.empty() ? (dir / (args.best ? "actor_best.pt" : "actor.pt")).string() : args.out;
   export_actor(agent.actor, ActionMap(env->spec().action_space, config.scale_actions, config.clip_actions), meta, out);
   std::cout << "wrote " << out << "\n";
   return 0;
@@ -115,7 +124,8 @@ std::vector<Command> add_policy_commands(CLI::App& app) {
   auto* exp = app.add_subcommand("export", "write actor.pt (TorchScript) from a run directory's saved networks");
   auto x = std::make_shared<ExportArgs>();
   exp->add_option("--run", x->run, "run directory")->required();
-  exp->add_option("--out", x->out, "output file (default RUN/actor.pt)");
+  exp->add_option("--out", x->out, "output file (default RUN/actor.pt, with --best RUN/actor_best.pt)");
+  exp->add_flag("--best", x->best, "the policy of the best test mean (agent_best.pt, kept with keep_best = true)");
   return {{eval, [e] { return run_eval(*e); }}, {exp, [x] { return run_export(*x); }}};
 }
 

@@ -12,6 +12,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <unordered_set>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -100,6 +101,7 @@ std::function<StepObserver(int, int, int)> test_episode_gifs(const Config& confi
 // "1-10", "1,3,5", "1-3,7" -> the seeds, in order; UsageError naming the problem.
 std::vector<std::uint64_t> parse_seed_list(const std::string& text) {
   std::vector<std::uint64_t> seeds;
+  std::unordered_set<std::uint64_t> seen;
   std::size_t start = 0;
   for (;;) {
     const auto comma = text.find(',', start);
@@ -112,9 +114,9 @@ std::vector<std::uint64_t> parse_seed_list(const std::string& text) {
     };
     const std::uint64_t a = number(part.substr(0, dash)), b = dash == std::string::npos ? a : number(part.substr(dash + 1));
     if (b < a) throw UsageError("--seeds: the range '" + part + "' runs backwards");
+    if (b - a >= 100000000) throw UsageError("--seeds: the range '" + part + "' has more than 100,000,000 seeds");
     for (std::uint64_t x = a; x <= b; ++x) {
-      if (std::find(seeds.begin(), seeds.end(), x) != seeds.end())
-        throw UsageError(fmt::format("--seeds: seed {} is listed twice", x));
+      if (!seen.insert(x).second) throw UsageError(fmt::format("--seeds: seed {} is listed twice", x));
       seeds.push_back(x);
     }
     if (comma == std::string::npos) return seeds;
@@ -254,8 +256,11 @@ int run_train(const TrainArgs& args) {
   }
 
   if (!args.seeds.empty()) {
-    // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml.
+    // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml:
+    // none of them written for a group that this machine cannot hold.
     const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds);
+    const auto count = static_cast<std::int64_t>(seeds.size());
+    check_group_fits(config, count, count * config.buffer_size);
     const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
     create_run_directory(dir);
     std::filesystem::create_directories(std::filesystem::path(dir) / "configs");
@@ -328,8 +333,11 @@ int run_bench(const BenchArgs& args) {
   Config probe = report_preset();
   probe.device = o.device;
   const DDPG agent(probe, 3, 1, resolve_device(o.device));
-  const std::string engine = agent.uses_cpu_engine() ? "CPU engine (" + cpu_engine_build_description() + ")"
-                                                     : "reference: the CPU engine does not run because " + agent.engine_reason();
+  std::string engine = agent.uses_cpu_engine() ? "CPU engine (" + cpu_engine_build_description() + ")"
+                                               : "reference: the CPU engine does not run because " + agent.engine_reason();
+  if (!agent.device().is_cpu())
+    engine += "; training on " + agent.device().str() + ": BatchedDDPG (a run is a group of one), its update and "
+              "acting as CUDA graphs where they capture (each BatchedDDPG row's note says what ran)";
   if (args.json) {
     nlohmann::json j;
     j["torch"] = b.torch_version;
