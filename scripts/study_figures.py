@@ -141,7 +141,8 @@ def main():
             fig, ax = plt.subplots(figsize=SIZE)
             band_plots(ax, [([curve(d) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms))
                             for arm in env_arms])
-            ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
+            if threshold is not None:
+                ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
             tag = REPORT_FIGURE.get((kind, env))
             title = f"{env}: {kind} return" + (f" ({tag})" if tag else "")
             finish(fig, ax, os.path.join(out, f"{kind}_{env}.png"), title, "training episode", ylabel)
@@ -157,7 +158,8 @@ def main():
             v = finals[arm["name"]]
             ax.step(taus, [(v > t).mean() for t in taus], where="post", color=color[arm["name"]], linewidth=2,
                     label=arm_label(arm, arms))
-        ax.axvline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
+        if threshold is not None:
+            ax.axvline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
         ax.set_ylim(-0.02, 1.02)
         finish(fig, ax, os.path.join(out, f"profile_{env}.png"), f"{env}: performance profile over seeds",
                "final test return tau", "fraction of runs with final return > tau")

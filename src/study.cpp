@@ -71,9 +71,10 @@ Study parse_study(const std::string& text, const std::string& source) {
   }
   for (const auto& [key, node] : t) {
     const std::string k(key.str());
-    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "success_threshold")
-      throw UsageError(fmt::format(
-          "{}: unknown key '{}' (a study has name, seeds, [set], [[grid]] and [success_threshold])", source, k));
+    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold")
+      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]] and "
+                                   "[success_threshold])",
+                                   source, k));
   }
   Study study;
   study.text = text;
@@ -111,11 +112,46 @@ Study parse_study(const std::string& text, const std::string& source) {
     }
   }
   const toml::array* grids = t["grid"].as_array();
-  if (!grids || grids->empty() || !grids->is_array_of_tables())
-    throw UsageError(source + ": a study needs at least one [[grid]] table");
+  const toml::array* sweeps = t["sweep"].as_array();
+  if (grids && !grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
+  if (sweeps && !sweeps->is_array_of_tables()) throw UsageError(source + ": 'sweep' must be [[sweep]] tables");
+  if ((!grids || grids->empty()) && (!sweeps || sweeps->empty()))
+    throw UsageError(source + ": a study needs at least one [[grid]] or [[sweep]] table");
 
+  // One arm: [set] with `keys` on top. Names are <env>_<noise><suffix>; a name seen before is refused,
+  // except that a sweep's point that is its own base is that base arm (`same_as_base`).
   std::set<std::string> arm_names;
-  for (std::size_t g = 0; g < grids->size(); ++g) {
+  auto add_arm = [&](const toml::table& keys, const std::string& suffix, const std::string& where,
+                     StudyArm arm) -> const StudyArm& {
+    toml::table merged = common;
+    for (const auto& [k, v] : keys) merged.insert_or_assign(k, v);
+    Config config = report_preset();
+    apply_toml(config, toml_text(merged), where);
+    config.seed = study.seeds.front();
+    const std::string name = config.env + "_" + config.noise + suffix;
+    validate(config, where + " arm " + name);
+    if (config.test_episodes < 1)
+      throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
+                                   "are over the final noise-free test returns)",
+                                   where, name));
+    if (!arm_names.insert(name).second)
+      throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
+    arm.name = name;
+    arm.config = config;
+    if (const auto it = thresholds.find(config.env); it != thresholds.end())
+      arm.success_threshold = it->second;
+    else
+      arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
+    study.arms.push_back(arm);
+    return study.arms.back();
+  };
+  auto check_key = [](const std::string& key, const std::string& where, const char* what) {
+    if (key == "seed")
+      throw UsageError(fmt::format("{}: 'seed' cannot be a {} key (the study's 'seeds' list sets it)", where, what));
+  };
+
+  // [[grid]]: every combination of the listed values is an arm.
+  for (std::size_t g = 0; grids && g < grids->size(); ++g) {
     const toml::table& grid = *grids->get(g)->as_table();
     const std::string where = fmt::format("{} [[grid]] {}", source, g + 1);
     // Axes: env first, noise second, then the other keys in file (alphabetical) order.
@@ -127,49 +163,82 @@ Study parse_study(const std::string& text, const std::string& source) {
     });
     std::vector<std::vector<const toml::node*>> values;
     for (const auto& key : keys) {
-      if (key == "seed") throw UsageError(where + ": 'seed' cannot be a grid key (the study's 'seeds' list sets it)");
+      check_key(key, where, "grid");
       values.push_back(axis_values(key, *grid.get(key), where + " key '" + key + "'"));
     }
     // Every combination, the first axis outermost (an odometer over `pick`).
     std::vector<std::size_t> pick(keys.size(), 0);
     for (;;) {
-      toml::table merged = common;
+      toml::table chosen;
       StudyArm arm;
       std::string suffix;
       for (std::size_t i = 0; i < keys.size(); ++i) {
         const toml::node& v = *values[i][pick[i]];
-        merged.insert_or_assign(keys[i], v);
+        chosen.insert_or_assign(keys[i], v);
         arm.axes.emplace_back(keys[i], label(v));
         if (keys[i] != "env" && keys[i] != "noise" && values[i].size() > 1) suffix += "_" + keys[i] + "-" + label(v);
       }
-      Config config = report_preset();
-      apply_toml(config, toml_text(merged), where);
-      config.seed = study.seeds.front();
-      const std::string name = config.env + "_" + config.noise + suffix;
-      validate(config, where + " arm " + name);
-      if (config.test_episodes < 1)
-        throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
-                                     "are over the final noise-free test returns)",
-                                     where, name));
-      if (!arm_names.insert(name).second)
-        throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
-      arm.name = name;
-      arm.config = config;
-      if (const auto it = thresholds.find(config.env); it != thresholds.end()) {
-        arm.success_threshold = it->second;
-      } else if (const auto r = make_env(config.env)->spec().reward_threshold) {
-        arm.success_threshold = *r;
-      } else {
-        throw UsageError(fmt::format("{} arm {}: {} has no reward threshold; give the return that counts as solved "
-                                     "in the study file's [success_threshold] table",
-                                     where, name, config.env));
-      }
-      study.arms.push_back(arm);
-
+      add_arm(chosen, suffix, where, arm);
       std::size_t i = keys.size();
       while (i > 0 && ++pick[i - 1] == values[i - 1].size()) pick[--i] = 0;
       if (i == 0) break;
     }
+  }
+
+  // [[sweep]]: env and noise are crossed as in a grid, each combination a base arm; every other key
+  // is varied alone around each base, one arm per value (a value equal to the base's is the base).
+  for (std::size_t w = 0; sweeps && w < sweeps->size(); ++w) {
+    const toml::table& sweep = *sweeps->get(w)->as_table();
+    const std::string where = fmt::format("{} [[sweep]] {}", source, w + 1);
+    std::vector<const toml::node*> envs{nullptr}, noises{nullptr};
+    std::vector<std::string> swept;
+    for (const auto& [key, node] : sweep) {
+      const std::string k(key.str());
+      check_key(k, where, "sweep");
+      if (k == "env") envs = axis_values(k, node, where + " key 'env'");
+      else if (k == "noise") noises = axis_values(k, node, where + " key 'noise'");
+      else swept.push_back(k);
+    }
+    if (swept.empty())
+      throw UsageError(where + ": a sweep needs a key to vary besides env and noise (use [[grid]] for a plain arm)");
+    for (const toml::node* env : envs)
+      for (const toml::node* noise : noises) {
+        toml::table base_keys;
+        if (env) base_keys.insert("env", *env);
+        if (noise) base_keys.insert("noise", *noise);
+        StudyArm base_arm;
+        base_arm.sweep_base = true;
+        const StudyArm* found = nullptr;
+        toml::table merged = common;
+        for (const auto& [k, v] : base_keys) merged.insert_or_assign(k, v);
+        Config base_config = report_preset();
+        apply_toml(base_config, toml_text(merged), where);
+        const std::string base_name = base_config.env + "_" + base_config.noise;
+        for (const auto& a : study.arms)
+          if (a.name == base_name) found = &a;
+        if (found && !found->sweep_base)
+          throw UsageError(fmt::format("{}: the sweep's base arm '{}' is also an arm of a [[grid]]", where, base_name));
+        const std::string base = found ? found->name : add_arm(base_keys, "", where, base_arm).name;
+        Config base_now = base_config;
+        base_now.seed = study.seeds.front();
+        for (const auto& key : swept) {
+          for (const toml::node* v : axis_values(key, *sweep.get(key), where + " key '" + key + "'")) {
+            toml::table keys = base_keys;
+            keys.insert_or_assign(key, *v);
+            toml::table m = merged;
+            m.insert_or_assign(key, *v);
+            Config point = report_preset();
+            apply_toml(point, toml_text(m), where);
+            point.seed = base_now.seed;
+            if (point == base_now) continue;  // the base itself: shared by every axis
+            StudyArm arm;
+            arm.sweep_key = key;
+            arm.sweep_value = label(*v);
+            arm.sweep_of = base;
+            add_arm(keys, "_" + key + "-" + label(*v), where, arm);
+          }
+        }
+      }
   }
   for (std::size_t a = 0; a < study.arms.size(); ++a)
     for (auto seed : study.seeds) {

@@ -66,7 +66,7 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   r.total_steps = summary.total_steps;
   r.wall_seconds = summary.wall_seconds;
   r.steps_per_second = summary.train_steps_per_second;
-  r.first_success = first_success_episode(dir / "eval.csv", arm.success_threshold);
+  if (arm.success_threshold) r.first_success = first_success_episode(dir / "eval.csv", *arm.success_threshold);
   return r;
 }
 
@@ -115,6 +115,8 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   std::vector<std::vector<double>> finals(study.arms.size());
   for (std::size_t a = 0; a < study.arms.size(); ++a) {
     const StudyArm& arm = study.arms[a];
+    const std::optional<double>& threshold = arm.success_threshold;
+    const std::string threshold_cell = threshold ? format_number(*threshold) : "";
     std::vector<double> firsts;
     int successes = 0;
     nlohmann::json runs = nlohmann::json::array();
@@ -122,11 +124,12 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
       runs.push_back({{"seed", r.run->seed}, {"dir", r.run->dir}, {"finished", r.finished},
                       {"final_test_return", r.finished ? nlohmann::json(r.final_return) : nlohmann::json(nullptr)},
                       {"first_episode_at_threshold", r.finished ? episodes_json(r.first_success) : nullptr}});
-      const bool success = r.finished && r.final_return >= arm.success_threshold;
+      const bool success = r.finished && threshold && r.final_return >= *threshold;
       runs_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(r.run->seed),
                     std::to_string(arm.config.episodes), r.finished ? "1" : "0",
-                    r.finished ? format_number(r.final_return) : "", r.finished ? (success ? "1" : "0") : "",
-                    r.finished && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
+                    r.finished ? format_number(r.final_return) : "",
+                    r.finished && threshold ? (success ? "1" : "0") : "",
+                    r.finished && threshold && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
                     r.finished ? std::to_string(r.total_steps) : "", r.finished ? format_number(r.wall_seconds) : "",
                     r.finished ? format_number(r.steps_per_second) : "", r.run->dir});
       if (!r.finished) continue;
@@ -145,7 +148,12 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                         {"episodes", arm.config.episodes},
                         {"warmup_episodes", arm.config.warmup_episodes},
                         {"axes", axes},
-                        {"threshold", arm.success_threshold},
+                        {"sweep", arm.sweep_base ? nlohmann::json{{"base", true}}
+                                  : arm.sweep_key.empty()
+                                      ? nlohmann::json(nullptr)
+                                      : nlohmann::json{{"base", false}, {"key", arm.sweep_key},
+                                                       {"value", arm.sweep_value}, {"of", arm.sweep_of}}},
+                        {"threshold", threshold ? nlohmann::json(*threshold) : nlohmann::json(nullptr)},
                         {"eps_schedule", eps},
                         {"eps", {{"start", arm.config.eps_start}, {"decay", arm.config.eps_decay}, {"min", arm.config.eps_min}}},
                         {"runs", runs},
@@ -155,7 +163,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
       md += fmt::format("| {} | {} | 0 of {} finished | | | | | | |\n", arm.name, arm.config.episodes, by_arm[a].size());
       stats_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
                      std::to_string(by_arm[a].size()), "0", "", "", "", "", "", "", "", "", "",
-                     format_number(arm.success_threshold), "", "", "", "", "", "", "", ""});
+                     threshold_cell, "", "", "", "", "", "", "", ""});
       json["arms"].push_back(j);
       continue;
     }
@@ -174,26 +182,32 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
     j["median"] = med;
     j["min"] = s.min;
     j["max"] = s.max;
-    j["successes"] = successes;
-    j["success_rate"] = static_cast<double>(successes) / n;
-    j["success_ci"] = {rate_ci.low, rate_ci.high};
-    j["episodes_to_threshold"] = {{"median", episodes_json(e50)}, {"q25", episodes_json(e25)},
-                                  {"q75", episodes_json(e75)}, {"never", never}};
+    std::vector<std::string> success_cells(8, "");
+    std::string success_md = "- | -";  // no threshold for this env: returns only
+    if (threshold) {
+      j["successes"] = successes;
+      j["success_rate"] = static_cast<double>(successes) / n;
+      j["success_ci"] = {rate_ci.low, rate_ci.high};
+      j["episodes_to_threshold"] = {{"median", episodes_json(e50)}, {"q25", episodes_json(e25)},
+                                    {"q75", episodes_json(e75)}, {"never", never}};
+      success_cells = {std::to_string(successes), format_number(static_cast<double>(successes) / n),
+                       format_number(rate_ci.low), format_number(rate_ci.high), episodes_cell(e50), episodes_cell(e25),
+                       episodes_cell(e75), std::to_string(never)};
+      success_md = fmt::format("{}/{} ({:.0f}%, CI {:.0f}-{:.0f}%) at >= {:g} | {} [{}, {}], never {}/{}", successes,
+                               n, 100.0 * successes / n, 100 * rate_ci.low, 100 * rate_ci.high, *threshold,
+                               episodes_text(e50), episodes_text(e25), episodes_text(e75), never, n);
+    }
     json["arms"].push_back(j);
-    stats_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
+    std::vector<std::string> row = {arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
                    std::to_string(by_arm[a].size()), std::to_string(n), format_number(s.mean),
                    format_number(mean_ci.low), format_number(mean_ci.high), format_number(iqm),
                    format_number(iqm_ci.low), format_number(iqm_ci.high), format_number(med), format_number(s.min),
-                   format_number(s.max), format_number(arm.success_threshold), std::to_string(successes),
-                   format_number(static_cast<double>(successes) / n), format_number(rate_ci.low),
-                   format_number(rate_ci.high), episodes_cell(e50), episodes_cell(e25), episodes_cell(e75),
-                   std::to_string(never)});
-    md += fmt::format("| {} | {} | {}{} | {:.1f} {} | {:.1f} {} | {:.1f} | {:.1f} .. {:.1f} | {}/{} ({:.0f}%, CI "
-                      "{:.0f}-{:.0f}%) at >= {:g} | {} [{}, {}], never {}/{} |\n",
-                      arm.name, arm.config.episodes, n, n < by_arm[a].size() ? fmt::format(" of {}", by_arm[a].size()) : "",
-                      s.mean, ci_text(mean_ci, 1), iqm, ci_text(iqm_ci, 1), med, s.min, s.max, successes, n,
-                      100.0 * successes / n, 100 * rate_ci.low, 100 * rate_ci.high, arm.success_threshold,
-                      episodes_text(e50), episodes_text(e25), episodes_text(e75), never, n);
+                   format_number(s.max), threshold_cell};
+    row.insert(row.end(), success_cells.begin(), success_cells.end());
+    stats_rows.push_back(std::move(row));
+    md += fmt::format("| {} | {} | {}{} | {:.1f} {} | {:.1f} {} | {:.1f} | {:.1f} .. {:.1f} | {} |\n", arm.name,
+                      arm.config.episodes, n, n < by_arm[a].size() ? fmt::format(" of {}", by_arm[a].size()) : "",
+                      s.mean, ci_text(mean_ci, 1), iqm, ci_text(iqm_ci, 1), med, s.min, s.max, success_md);
   }
 
   // Pairs of arms on one env that differ in one config key (the episode

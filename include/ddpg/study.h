@@ -16,14 +16,19 @@
 //   env = "MountainCarContinuous-v0"
 //   noise = "gauss"
 //   episodes = 100              # grid keys override [set]
-//   [success_threshold]         # final test return that counts as solved, per env;
-//   "Pendulum-v1" = -200        # default: the env's reward_threshold (ddpg env list)
+//   [[sweep]]                   # one key at a time around a base: env and noise are crossed as in
+//   env = "Pendulum-v1"         # a grid, each combination a base arm; every other key is varied alone
+//   tau = [0.001, 0.05]         # around it, one arm per value (Pendulum-v1_ou_tau-0.001, ...)
+//   actor_lr = [1e-4, 3e-3]
+//   [success_threshold]         # final test return that counts as solved, per env; default: the
+//   "Pendulum-v1" = -200        # env's reward_threshold (ddpg env list); none: no success rate
 //
 // The output directory holds study.toml (a copy of the file), runs/<arm>/seed<N>/
 // (run directories), logs/, and after the runs: runs.csv, stats.csv,
 // stats.json, stats.md and figures/.
 #include <atomic>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,7 +40,11 @@ struct StudyArm {
   std::string name;  // "Pendulum-v1_ou", "Pendulum-v1_ou_scale_actions-true"
   Config config;     // seed: the first of the study's seeds
   std::vector<std::pair<std::string, std::string>> axes;  // the grid's key = value pairs
-  double success_threshold = 0;  // the study file's, else the env's reward_threshold
+  // The study file's, else the env's reward_threshold; none: the report leaves the success rate out.
+  std::optional<double> success_threshold;
+  // A [[sweep]]'s arms: its base (sweep_base), or one key set to one value around the base arm `sweep_of`.
+  bool sweep_base = false;
+  std::string sweep_key, sweep_value, sweep_of;
 };
 
 struct StudyRun {
