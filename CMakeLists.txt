@@ -91,6 +91,11 @@ if(DDPG_USE_PCH)
 endif()
 if(DDPG_TORCH_CUDA)
   target_compile_definitions(ddpg_core PRIVATE DDPG_HAVE_CUDA=1)  # CUDA graphs (cuda_graph.cpp)
+  # build_info.cpp asks the CUDA runtime for free device memory (cudaMemGetInfo).
+  find_package(CUDAToolkit QUIET)
+  if(TARGET CUDA::cudart)
+    target_link_libraries(ddpg_core PRIVATE CUDA::cudart)
+  endif()
 endif()
 # The engine's loops: `#pragma omp simd` reductions, and no errno so that
 # sqrt vectorizes; its own flags cannot share the precompiled header.

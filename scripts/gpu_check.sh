@@ -33,7 +33,8 @@ if want build; then
   prefix=$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')
   cmake -S . -B build-cuda -G Ninja -DCMAKE_PREFIX_PATH="$prefix" -DDDPG_PYTHON="$(command -v python3)" \
     2>&1 | grep -E "ddpg:|Error|error|Warning" || true
-  time cmake --build build-cuda -j 16 -- -k 0 2>&1 | grep -E "error|FAILED|warning: " | head -40
+  time cmake --build build-cuda -j 16 -- -k 0 > "$OUT/build.log" 2>&1
+  grep -E "error|FAILED|warning: " "$OUT/build.log" | head -40
   $DDPG --version
 fi
 
@@ -45,7 +46,8 @@ fi
 
 if want unit; then
   stamp unit
-  build-cuda/tests/ddpg_tests 2>&1 | grep -E "^\[  (PASSED|FAILED|SKIPPED) |OK \] (Cuda|CpuEngine)|agree|differ|Failure" | head -60
+  build-cuda/tests/ddpg_tests > "$OUT/unit.log" 2>&1
+  grep -E "^\[  (PASSED|FAILED|SKIPPED) |OK \] (Cuda|CpuEngine|GraphedCall)|agree|differ|Failure|warning" "$OUT/unit.log" | head -60
 fi
 
 if want bench; then

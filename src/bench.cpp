@@ -151,6 +151,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         std::vector<Config> configs(static_cast<std::size_t>(k), report_preset());
         for (int i = 0; i < k; ++i) configs[static_cast<std::size_t>(i)].seed = static_cast<std::uint64_t>(i + 1);
         for (auto& cf : configs) cf.batch_size = batch;
+        device_memory_peak(device);  // resets the peak
         BatchedDDPG agents(configs, 3, 1, device);
         Rng rng(2);
         for (int i = 0; i < k; ++i) {
@@ -161,6 +162,10 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
         rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
                         fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / k, agents.graph_status())});
+        if (const std::int64_t peak = device_memory_peak(device); peak >= 0)
+          rows.push_back({fmt::format("device memory of {} agents, batch {}", k, batch), peak / 1e6, "MB",
+                          fmt::format("peak allocated; BatchedDDPG::device_bytes estimates {:.1f} MB",
+                                      BatchedDDPG::device_bytes(configs.front(), 3, 1, k) / 1e6)});
       }
     }
 

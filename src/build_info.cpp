@@ -17,6 +17,8 @@
 
 #include "ddpg/cpu_engine.h"
 #ifdef DDPG_HAVE_CUDA
+#include <c10/cuda/CUDACachingAllocator.h>
+#include <c10/cuda/CUDAFunctions.h>
 #include <c10/cuda/CUDAGuard.h>
 #include <cuda_runtime_api.h>
 #endif
@@ -162,6 +164,21 @@ std::int64_t device_memory_free(const torch::Device& device) {
   }
 #endif
   return device.is_cpu() ? host_memory_available() : -1;
+}
+
+std::int64_t device_memory_peak(const torch::Device& device) {
+#ifdef DDPG_HAVE_CUDA
+  if (device.is_cuda()) {
+    const auto index = device.has_index() ? device.index() : c10::cuda::current_device();
+    const auto stats = c10::cuda::CUDACachingAllocator::getDeviceStats(index);
+    const auto peak = stats.allocated_bytes[0].peak;  // [0]: StatType::AGGREGATE, in every LibTorch version
+    c10::cuda::CUDACachingAllocator::resetPeakStats(index);
+    return peak;
+  }
+#else
+  (void)device;
+#endif
+  return -1;
 }
 
 }  // namespace ddpg

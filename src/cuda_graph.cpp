@@ -6,7 +6,6 @@
 #include <fmt/format.h>
 #include <torch/torch.h>
 
-#include <torch/version.h>
 #ifdef DDPG_HAVE_CUDA
 #include <ATen/cuda/CUDAGraph.h>
 #include <c10/core/Event.h>
@@ -138,11 +137,9 @@ void CopyFence::record() {
 void CopyFence::wait() {
 #ifdef DDPG_HAVE_CUDA
   if (!impl_ || !impl_->pending) return;
-#if TORCH_VERSION_MAJOR >= 2
-  impl_->copied.synchronize();
-#else
+  // c10::Event has query() in every LibTorch this builds with (synchronize() only in newer ones); the
+  // copies it waits for take microseconds.
   while (!impl_->copied.query()) std::this_thread::yield();
-#endif
   impl_->pending = false;
 #endif
 }

@@ -37,5 +37,7 @@ torch::Device resolve_device(const std::string& name);
 // -1 when it cannot be read.
 std::int64_t host_memory_available();
 std::int64_t device_memory_free(const torch::Device& device);
+// Peak bytes LibTorch's caching allocator has held on a CUDA device since the last call (which resets it); -1 elsewhere.
+std::int64_t device_memory_peak(const torch::Device& device);
 
 }  // namespace ddpg
