@@ -44,6 +44,41 @@ target_compile_features(ddpg_envs PUBLIC cxx_std_17)
 # No -ffast-math: the ports must match numpy bit for bit.
 target_compile_options(ddpg_envs PRIVATE -Wall -Wextra)
 set_target_properties(ddpg_envs PROPERTIES EXPORT_NAME envs POSITION_INDEPENDENT_CODE ON)
+target_sources(ddpg_envs PRIVATE envs/src/numpy_random.cpp)
+# Gymnasium's MuJoCo v4 tasks, where MuJoCo's C API is found (Debian: libmujoco-dev, 2.2.2).
+option(DDPG_WITH_MUJOCO "Build the MuJoCo tasks when MuJoCo is found" ON)
+set(DDPG_HAVE_MUJOCO OFF)
+if(DDPG_WITH_MUJOCO)
+  find_package(mujoco QUIET)
+  if(TARGET mujoco::mujoco)
+    # Debian's package names /usr/include/libqhull_r, which comes with libqhull-dev.
+    get_target_property(_mujoco_includes mujoco::mujoco INTERFACE_INCLUDE_DIRECTORIES)
+    foreach(dir ${_mujoco_includes})
+      if(NOT EXISTS "${dir}")
+        set(_mujoco_missing "${dir}")
+      endif()
+    endforeach()
+  endif()
+  if(TARGET mujoco::mujoco AND _mujoco_missing)
+    set(_mujoco_why "MuJoCo's CMake package names ${_mujoco_missing}, which is missing (install libqhull-dev): the MuJoCo tasks are left out")
+  elseif(TARGET mujoco::mujoco)
+    set(DDPG_HAVE_MUJOCO ON)
+    target_sources(ddpg_envs PRIVATE envs/src/mujoco/mujoco_env.cpp envs/src/mujoco/half_cheetah.cpp
+                   envs/src/mujoco/hopper.cpp envs/src/mujoco/walker2d.cpp envs/src/mujoco/inverted_pendulum.cpp
+                   envs/src/mujoco/reacher.cpp)
+    target_link_libraries(ddpg_envs PRIVATE mujoco::mujoco)
+    target_compile_definitions(ddpg_envs PUBLIC DDPG_HAVE_MUJOCO=1)
+    target_compile_definitions(ddpg_envs PRIVATE
+      DDPG_MUJOCO_ASSETS_SOURCE="${PROJECT_SOURCE_DIR}/envs/mujoco/assets"
+      DDPG_MUJOCO_ASSETS_INSTALLED="${CMAKE_INSTALL_FULL_DATADIR}/ddpg/mujoco")
+    set(_mujoco_why "MuJoCo ${mujoco_VERSION} from ${mujoco_DIR}")
+  else()
+    set(_mujoco_why "MuJoCo not found (install libmujoco-dev): the MuJoCo tasks are left out of ddpg env list")
+  endif()
+else()
+  set(_mujoco_why "off (-DDDPG_WITH_MUJOCO=OFF)")
+endif()
+message(STATUS "ddpg: MuJoCo tasks: ${DDPG_HAVE_MUJOCO}: ${_mujoco_why}")
 
 # ---- the DDPG library --------------------------------------------------------
 add_library(ddpg_core SHARED
@@ -158,6 +193,7 @@ install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets
 install(TARGETS ddpg_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/ddpg envs/include/ddpg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY configs studies DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
+install(DIRECTORY envs/mujoco/assets/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg/mujoco)
 install(FILES scripts/study_figures.py DESTINATION ${CMAKE_INSTALL_DATADIR}/ddpg)
 install(EXPORT ddpgTargets NAMESPACE ddpg:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ddpg)
 include(CMakePackageConfigHelpers)

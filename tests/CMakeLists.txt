@@ -17,7 +17,7 @@ if(NOT TARGET GTest::gtest_main)
 endif()
 include(GoogleTest)
 
-add_executable(env_tests env_test.cpp)
+add_executable(env_tests env_test.cpp mujoco_test.cpp)
 target_link_libraries(env_tests PRIVATE ddpg_envs GTest::gtest_main)
 gtest_discover_tests(env_tests DISCOVERY_TIMEOUT 60)
 

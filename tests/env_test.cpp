@@ -299,7 +299,12 @@ TEST(MountainCar, ResetDistributionAndDeterminism) {
 TEST(Registry, MakesKnownIdsAndListsThemOnUnknown) {
   EXPECT_EQ(make_env("Pendulum-v1")->spec().id, "Pendulum-v1");
   EXPECT_EQ(make_env("MountainCarContinuous-v0")->spec().id, "MountainCarContinuous-v0");
+#ifdef DDPG_HAVE_MUJOCO
+  EXPECT_EQ(registered_env_ids().size(), 7u);  // and Gymnasium's five MuJoCo v4 tasks
+  EXPECT_EQ(make_env("Hopper-v4")->spec().id, "Hopper-v4");
+#else
   EXPECT_EQ(registered_env_ids().size(), 2u);
+#endif
   try {
     make_env("CartPole-v1");
     FAIL() << "no exception";

@@ -1,12 +1,19 @@
 #include "ddpg/envs/env.h"
 
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 
 namespace ddpg {
 
+void Env::observe_double(double* observation) const {
+  std::vector<float> f(observation_size());
+  observe(f.data());
+  std::copy(f.begin(), f.end(), observation);
+}
+
 void Env::reset(std::optional<std::uint64_t> seed, float* observation) {
-  if (seed) rng_.seed(*seed);
+  if (seed) seed_generator(*seed);
   elapsed_steps_ = 0;
   reset_state();
   observe(observation);

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "ddpg/envs/random.h"
@@ -57,11 +58,26 @@ class Env {
   // the time-limit counter at `elapsed_steps` (0: a fresh episode).
   void set_state(const std::vector<double>& state, int elapsed_steps = 0);
   virtual std::vector<double> state() const = 0;
-  // The observation of the current state.
+  // The observation of the current state, as the agent takes it (float32), and as Gymnasium
+  // returns it (float32 for the classic tasks, float64 for MuJoCo's).
   virtual void observe(float* observation) const = 0;
+  virtual void observe_double(double* observation) const;
+  // The terms of the last step's reward, named as Gymnasium's code and info dict name them
+  // (MuJoCo tasks: reward_ctrl, x_velocity, ...); empty for the classic tasks.
+  virtual std::vector<std::pair<std::string, double>> reward_terms() const { return {}; }
 
   int elapsed_steps() const { return elapsed_steps_; }
   Rng& rng() { return rng_; }
+
+  // The generator behind reset() as text, for checkpoints: our Rng for the classic ports,
+  // numpy's PCG64 for the MuJoCo ports (they seed as Gymnasium does).
+  virtual std::string generator_state() const { return rng_.state(); }
+  virtual void set_generator_state(const std::string& text) { rng_.set_state(text); }
+  // What a checkpoint holds of the env beyond state() and the time-limit counter, so that it
+  // continues exactly: MuJoCo's whole simulator data (the next reward can read quantities the
+  // last step computed), nothing for the classic tasks.
+  virtual std::string simulator_data() const { return {}; }
+  virtual void set_simulator_data(const std::string& data) { (void)data; }
 
   // Conveniences that allocate.
   std::vector<float> reset(std::optional<std::uint64_t> seed = std::nullopt);
@@ -74,7 +90,9 @@ class Env {
   Transition step(const std::vector<double>& action);
 
  protected:
-  // Draws the initial state from rng().
+  // Reseeds the reset generator (reset(seed) calls it): rng() unless a port overrides it.
+  virtual void seed_generator(std::uint64_t seed) { rng_.seed(seed); }
+  // Draws the initial state from the reset generator.
   virtual void reset_state() = 0;
   // The task's dynamics: updates the state, writes the observation.
   virtual StepResult step_dynamics(const double* action, float* observation) = 0;
