@@ -56,7 +56,12 @@ CheckpointPart env_part(const std::string& name, Env& env) {
           [&env](torch::serialize::OutputArchive& a) {
             a.write("state", torch::tensor(env.state(), torch::kFloat64), /*is_buffer=*/true);
             a.write("elapsed_steps", c10::IValue(static_cast<std::int64_t>(env.elapsed_steps())));
-            a.write("rng", c10::IValue(env.rng().state()));
+            a.write("rng", c10::IValue(env.generator_state()));
+            const std::string sim = env.simulator_data();
+            if (!sim.empty())  // as bytes: MuJoCo's data holds doubles and ints side by side
+              a.write("simulator", torch::from_blob(const_cast<char*>(sim.data()), {static_cast<std::int64_t>(sim.size())},
+                                                     torch::kUInt8).clone(),
+                      /*is_buffer=*/true);
           },
           [&env](torch::serialize::InputArchive& a) {
             torch::Tensor state;
@@ -69,7 +74,14 @@ CheckpointPart env_part(const std::string& name, Env& env) {
             if (elapsed.toInt() < env.spec().max_episode_steps)
               env.set_state(std::vector<double>(s.data_ptr<double>(), s.data_ptr<double>() + s.numel()),
                             static_cast<int>(elapsed.toInt()));
-            env.rng().set_state(rng.toStringRef());
+            env.set_generator_state(rng.toStringRef());
+            if (!env.simulator_data().empty()) {
+              torch::Tensor sim;
+              a.read("simulator", sim, /*is_buffer=*/true);
+              const auto bytes = sim.to(torch::kCPU).contiguous();
+              env.set_simulator_data(std::string(reinterpret_cast<const char*>(bytes.data_ptr<std::uint8_t>()),
+                                                 static_cast<std::size_t>(bytes.numel())));
+            }
           }};
 }
 

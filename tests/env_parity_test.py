@@ -93,22 +93,25 @@ class ReplayParity(unittest.TestCase):
         lines = r.stdout.strip().splitlines()
         header = lines[0].split(",")
         n_obs = sum(h.startswith("obs_") for h in header)
+        names = {"Pendulum-v1": ["theta", "thetadot"], "MountainCarContinuous-v0": ["position", "velocity"]}[env_id]
         self.assertEqual(header, ["t", "action"] + [f"obs_{i}" for i in range(n_obs)] +
-                         ["reward", "terminated", "truncated"])
+                         ["reward", "terminated", "truncated"] + names)
         expected = []
         for a in actions:
             obs, rew, term, trunc = oracle.step(np.array([a], dtype=np.float64))
-            expected.append((obs, rew, term, trunc))
+            expected.append((obs, rew, term, trunc, np.asarray(oracle.state, dtype=np.float64).copy()))
             if term or trunc:
                 break
         rows = [l.split(",") for l in lines[1:]]
         self.assertEqual(len(rows), len(expected), f"{name}: step count")
         worst = 0.0
-        for t, (row, (obs, rew, term, trunc)) in enumerate(zip(rows, expected)):
+        for t, (row, (obs, rew, term, trunc, state_after)) in enumerate(zip(rows, expected)):
             self.assertEqual(int(row[0]), t)
             got_obs = np.array([float(x) for x in row[2:2 + n_obs]])
             worst = max(worst, float(np.max(np.abs(got_obs - obs.astype(np.float64)))), abs(float(row[2 + n_obs]) - rew))
             self.assertEqual((row[3 + n_obs], row[4 + n_obs]), (str(int(term)), str(int(trunc))), f"{name} t={t}")
+            got_state = np.array([float(x) for x in row[5 + n_obs:7 + n_obs]])
+            worst = max(worst, float(np.max(np.abs(got_state - state_after))))
         self.assertLessEqual(worst, 1e-6, f"{name}: max abs difference {worst}")
         return worst, len(rows)
 
@@ -151,6 +154,98 @@ class ReplayParity(unittest.TestCase):
                 self.assertLess(n, 999)
             if name == "idle":
                 self.assertEqual(n, 999)
+
+
+# ---- MuJoCo: seeded resets against numpy --------------------------------------------------------------
+
+MUJOCO = {  # env id: (model file, reset draws as Gymnasium 0.26.3's reset_model makes them)
+    "HalfCheetah-v4": "half_cheetah.xml",
+    "Hopper-v4": "hopper.xml",
+    "Walker2d-v4": "walker2d.xml",
+    "InvertedPendulum-v4": "inverted_pendulum.xml",
+    "Reacher-v4": "reacher.xml",
+}
+SEEDS = list(range(100)) + [2**32 - 1, 2**32, 2**32 + 5, 2**40 + 3, 2**63 + 1, 2**64 - 1]
+
+
+def init_qpos(model_file):
+    """MuJoCo's qpos0 of these models: each joint's `ref` (slide: metres; hinge: degrees, compiler angle)."""
+    import xml.etree.ElementTree as ET
+    root = ET.parse(os.path.join(harness.ARGS.source, "envs", "mujoco", "assets", model_file)).getroot()
+    degrees = (root.find("compiler").get("angle", "degree") == "degree") if root.find("compiler") is not None else True
+    q = []
+    for j in root.find("worldbody").iter("joint"):
+        kind = j.get("type", "hinge")
+        assert kind in ("hinge", "slide"), kind
+        ref = float(j.get("ref", "0"))
+        q.append(math.radians(ref) if kind == "hinge" and degrees else ref)
+    return np.array(q, dtype=np.float64)
+
+
+def gymnasium_reset(env_id, seed, qpos0):
+    """(qpos, qvel) after Gymnasium's env.reset(seed=seed): np_random = Generator(PCG64(seed)), then reset_model."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    nq = nv = len(qpos0)
+    qvel0 = np.zeros(nv)
+    if env_id == "HalfCheetah-v4":
+        return qpos0 + rng.uniform(low=-0.1, high=0.1, size=nq), qvel0 + 0.1 * rng.standard_normal(nv)
+    if env_id in ("Hopper-v4", "Walker2d-v4"):
+        return qpos0 + rng.uniform(low=-5e-3, high=5e-3, size=nq), qvel0 + rng.uniform(low=-5e-3, high=5e-3, size=nv)
+    if env_id == "InvertedPendulum-v4":
+        return qpos0 + rng.uniform(size=nq, low=-0.01, high=0.01), qvel0 + rng.uniform(size=nv, low=-0.01, high=0.01)
+    assert env_id == "Reacher-v4"
+    qpos = rng.uniform(low=-0.1, high=0.1, size=nq) + qpos0
+    while True:
+        goal = rng.uniform(low=-0.2, high=0.2, size=2)
+        if np.linalg.norm(goal) < 0.2:
+            break
+    qpos[-2:] = goal
+    qvel = qvel0 + rng.uniform(low=-0.005, high=0.005, size=nv)
+    qvel[-2:] = 0
+    return qpos, qvel
+
+
+class MujocoResets(unittest.TestCase):
+    """`ddpg env reset` draws Gymnasium's reset noise bit for bit: numpy's PCG64 through SeedSequence,
+    uniform and (HalfCheetah) the standard_normal ziggurat, checked against Debian's python3-numpy."""
+
+    @classmethod
+    def setUpClass(cls):
+        listed = harness.ddpg("env", "list", check=True).stdout
+        cls.missing = [e for e in MUJOCO if e not in listed]
+
+    def test_resets_are_numpys_draws_for_many_seeds(self):
+        if self.missing:
+            self.skipTest("this ddpg was built without MuJoCo: " + ", ".join(self.missing))
+        seeds = ",".join(map(str, SEEDS))
+        for env_id, model in MUJOCO.items():
+            qpos0 = init_qpos(model)
+            r = harness.ddpg("env", "reset", "--env", env_id, "--seeds", seeds, check=True)
+            lines = r.stdout.strip().splitlines()
+            header = lines[0].split(",")
+            state_cols = [i for i, h in enumerate(header) if h.startswith(("qpos.", "qvel."))]
+            self.assertEqual(len(state_cols), 2 * len(qpos0), (env_id, header))
+            self.assertEqual(len(lines), 1 + len(SEEDS))
+            for line in lines[1:]:
+                row = line.split(",")
+                seed = int(row[0])
+                qpos, qvel = gymnasium_reset(env_id, seed, qpos0)
+                expected = np.concatenate([qpos, qvel])
+                got = np.array([float(row[i]) for i in state_cols])
+                # 17 significant digits: the exact double; equality, not closeness.
+                self.assertTrue(np.array_equal(got, expected), f"{env_id} seed {seed}: {got - expected}")
+                obs = np.array([float(x) for x in row[1:state_cols[0]]])
+                if env_id == "HalfCheetah-v4":
+                    self.assertTrue(np.array_equal(obs, np.concatenate([qpos[1:], qvel])), env_id)
+                elif env_id in ("Hopper-v4", "Walker2d-v4"):
+                    self.assertTrue(np.array_equal(obs, np.concatenate([qpos[1:], np.clip(qvel, -10, 10)])), env_id)
+                elif env_id == "InvertedPendulum-v4":
+                    self.assertTrue(np.array_equal(obs, np.concatenate([qpos, qvel])), env_id)
+                else:  # Reacher: cos, sin (libm may differ in the last bit), target, velocities
+                    np.testing.assert_allclose(obs[:4], np.concatenate([np.cos(qpos[:2]), np.sin(qpos[:2])]),
+                                               rtol=0, atol=1e-15)
+                    self.assertTrue(np.array_equal(obs[4:8], np.concatenate([qpos[2:], qvel[:2]])), env_id)
+            print(f"{env_id}: {len(SEEDS)} seeded resets equal numpy's draws")
 
 
 if __name__ == "__main__":

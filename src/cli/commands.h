@@ -2,6 +2,7 @@
 // The `ddpg` program's subcommands. Each add_* registers its options on the
 // app and returns what to run when it was chosen.
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -32,6 +33,8 @@ int stop_wake_fd();
 double parse_finite(const std::string& text, const std::string& what);
 // "1.5,-2" -> {1.5, -2}
 std::vector<double> parse_finite_list(const std::string& text, const std::string& what);
+// "1-10", "1,3,5", "1-3,7" -> the seeds, in order; UsageError naming `what` (the option) and the problem.
+std::vector<std::uint64_t> parse_seed_list(const std::string& text, const std::string& what);
 
 // Option checks whose messages say what is wrong ("must be > 0, got 0"; CLI11's
 // PositiveNumber says "Value 0 not in range 0.000000 to 1.797...e308").

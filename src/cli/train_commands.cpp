@@ -98,32 +98,6 @@ std::function<StepObserver(int, int, int)> test_episode_gifs(const Config& confi
 #endif
 }
 
-// "1-10", "1,3,5", "1-3,7" -> the seeds, in order; UsageError naming the problem.
-std::vector<std::uint64_t> parse_seed_list(const std::string& text) {
-  std::vector<std::uint64_t> seeds;
-  std::unordered_set<std::uint64_t> seen;
-  std::size_t start = 0;
-  for (;;) {
-    const auto comma = text.find(',', start);
-    const std::string part = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
-    const auto dash = part.find('-');
-    auto number = [&](const std::string& s) -> std::uint64_t {
-      if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
-        throw UsageError("--seeds: '" + text + "' is not a list like 1-10 or 1,3,5");
-      return std::stoull(s);
-    };
-    const std::uint64_t a = number(part.substr(0, dash)), b = dash == std::string::npos ? a : number(part.substr(dash + 1));
-    if (b < a) throw UsageError("--seeds: the range '" + part + "' runs backwards");
-    if (b - a >= 100000000) throw UsageError("--seeds: the range '" + part + "' has more than 100,000,000 seeds");
-    for (std::uint64_t x = a; x <= b; ++x) {
-      if (!seen.insert(x).second) throw UsageError(fmt::format("--seeds: seed {} is listed twice", x));
-      seeds.push_back(x);
-    }
-    if (comma == std::string::npos) return seeds;
-    start = comma + 1;
-  }
-}
-
 // A group's progress: a line as runs finish, and every 10 s a count of episodes and env steps.
 class GroupProgress {
  public:
@@ -258,7 +232,7 @@ int run_train(const TrainArgs& args) {
   if (!args.seeds.empty()) {
     // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml:
     // none of them written for a group that this machine cannot hold.
-    const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds);
+    const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds, "--seeds");
     const auto count = static_cast<std::int64_t>(seeds.size());
     check_group_fits(config, count, count * config.buffer_size);
     const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
