@@ -92,6 +92,10 @@ void DDPG::act(const float* observation, float* action) {
     engine_->act(observation, action);
     return;
   }
+  act_as_policy(observation, action);
+}
+
+void DDPG::act_as_policy(const float* observation, float* action) {
   torch::NoGradGuard no_grad;
   act_input_.copy_(torch::from_blob(const_cast<float*>(observation), {1, observation_size_}, torch::kFloat32));
   const auto mu = actor->forward(act_input_).to(torch::kCPU);

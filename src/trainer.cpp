@@ -338,9 +338,10 @@ class Run {
   }
 
   void evaluate(int after_episode, DDPG& agent, const TrainObserver& observer) {
-    // mu(s) without noise, on the separate test env, from the same starts every time.
+    // mu(s) without noise, on the separate test env, from the same starts every time, with the
+    // exported policy's arithmetic (act_as_policy).
     const ActionFn policy = [&](const float* s, double* env_action) {
-      agent.act(s, mu_.data());
+      agent.act_as_policy(s, mu_.data());
       actions_.exploit(mu_.data(), a_.data());
       actions_.to_env(a_.data(), env_action);
     };

@@ -123,7 +123,7 @@ TEST(Cuda, AFailedCaptureEndsTheCaptureAndFallsBack) {
 
 // A single run on CUDA trains through the trainer (a batched group of one, its update and acting
 // CUDA graphs), and its exported actor.pt, run by `ddpg eval`'s code on the CPU from the run's
-// seed, repeats the run's final test episodes: same starts, same actions up to float rounding.
+// seed, repeats the run's final test episodes exactly: same starts, same arithmetic.
 TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
   REQUIRE_CUDA();
   Config c = test::reference_config(3);
@@ -150,7 +150,7 @@ TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
     };
     const EpisodeResult e = rollout(*env, test_episode_seed(c.seed, i), act);
     const double trained = summary.final_test_returns[static_cast<std::size_t>(i)];
-    EXPECT_NEAR(e.total_reward, trained, 1e-6 * std::abs(trained)) << "test episode " << i;
+    EXPECT_EQ(e.total_reward, trained) << "test episode " << i;  // the test episodes act as actor.pt does
     EXPECT_EQ(e.length, 200);
   }
   EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);

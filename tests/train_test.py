@@ -80,10 +80,10 @@ class Train(unittest.TestCase):
         self.assertEqual(len(printed), 3)
         for p, f in zip(printed, final):
             self.assertAlmostEqual(p, f, places=3)
-        # The policy file runs LibTorch's ops and the trained agent the CPU engine: the same up to float rounding.
-        from_csv = [float(x["return"]) for x in read_csv(csv_path)]
-        for c, f in zip(from_csv, final):
-            self.assertAlmostEqual(c, f, delta=1e-6 * abs(f))
+        # The test episodes act with the policy file's arithmetic (LibTorch's ops): the same returns, bit for bit.
+        from_csv = [x["return"] for x in read_csv(csv_path)]
+        final_text = [x["return"] for x in read_csv(os.path.join(self.run_a, "eval.csv")) if x["after_episode"] == "1"]
+        self.assertEqual(from_csv, final_text)
         m = re.search(r"mean (-?[\d.]+)\s+std ([\d.]+)\s+min (-?[\d.]+)\s+max (-?[\d.]+)", r.stdout)
         self.assertIsNotNone(m, r.stdout)
         self.assertAlmostEqual(float(m.group(1)), sum(final) / 3, places=3)
