@@ -94,6 +94,8 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   batch_host_ = torch::zeros({k_, batch_size_, batch_row_size()}, host);
   updating_ = torch::zeros({k_}, f.dtype(torch::kBool));
   updating_host_ = torch::zeros({k_}, host.dtype(torch::kBool));
+  actor_updating_ = torch::zeros({k_}, f.dtype(torch::kBool));
+  actor_updating_host_ = torch::zeros({k_}, host.dtype(torch::kBool));
   obs_in_ = torch::zeros({k_, 1, obs_}, f);
   obs_host_ = torch::zeros({k_, 1, obs_}, host);
   actions_out_ = torch::zeros({k_, 1, act_}, f);
@@ -102,6 +104,7 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   sum_actor_loss_ = torch::zeros({k_}, f);
   sum_q_ = torch::zeros({k_}, f);
   counts_.assign(static_cast<std::size_t>(k_), 0);
+  actor_counts_.assign(static_cast<std::size_t>(k_), 0);
   inputs_copied_ = std::make_unique<CopyFence>(device_);
   observations_copied_ = std::make_unique<CopyFence>(device_);
 
@@ -230,15 +233,20 @@ float* BatchedDDPG::minibatch_rows(std::int64_t k) {
   return batch_host_.data_ptr<float>() + k * batch_size_ * batch_row_size();
 }
 
-void BatchedDDPG::update(const std::vector<bool>& updating) {
+void BatchedDDPG::update(const std::vector<bool>& updating, const std::vector<bool>& actor_updating) {
   inputs_copied_->wait();
   auto* u = updating_host_.data_ptr<bool>();
+  auto* ua = actor_updating_host_.data_ptr<bool>();
   for (std::int64_t k = 0; k < k_; ++k) {
-    u[k] = updating[static_cast<std::size_t>(k)];
-    counts_[static_cast<std::size_t>(k)] += u[k];
+    const auto i = static_cast<std::size_t>(k);
+    u[k] = updating[i];
+    ua[k] = u[k] && (actor_updating.empty() || actor_updating[i]);
+    counts_[i] += u[k];
+    actor_counts_[i] += ua[k];
   }
   batch_.copy_(batch_host_, /*non_blocking=*/true);
   updating_.copy_(updating_host_, /*non_blocking=*/true);
+  actor_updating_.copy_(actor_updating_host_, /*non_blocking=*/true);
   inputs_copied_->record();
   (*update_call_)();
 }
@@ -271,37 +279,39 @@ void BatchedDDPG::update_on_device() {
   const auto actor_loss = -q_pi.mean({1, 2});
   actor_.grad.zero_();
   actor_loss.sum().backward();
-  masked_adam(actor_.flat, actor_.grad, actor_.exp_avg, actor_.exp_avg_sq, actor_.step, updating_, actor_.agent_of,
-              actor_.options);
+  masked_adam(actor_.flat, actor_.grad, actor_.exp_avg, actor_.exp_avg_sq, actor_.step, actor_updating_,
+              actor_.agent_of, actor_.options);
 
   torch::NoGradGuard no_grad;
-  // Update the target networks: theta' <- tau theta + (1 - tau) theta'
-  const auto rate = updating_.to(torch::kFloat32) * tau_;
+  // Update the target networks: theta' <- tau theta + (1 - tau) theta', with the actor (policy_frequency)
+  const auto rate = actor_updating_.to(torch::kFloat32) * tau_;
   actor_target_.flat.lerp_(actor_.flat, rate.index_select(0, actor_.agent_of));
   critic_target_.flat.lerp_(critic_.flat, rate.index_select(0, critic_.agent_of));
 
   const auto zero = torch::zeros({}, critic_loss.options());
   const auto& on = updating_;
   sum_critic_loss_.add_(torch::where(on, critic_loss.detach(), zero));
-  sum_actor_loss_.add_(torch::where(on, actor_loss.detach(), zero));
+  sum_actor_loss_.add_(torch::where(actor_updating_, actor_loss.detach(), zero));
   sum_q_.add_(torch::where(on, q.detach().mean({1, 2}), zero));
 }
 
 UpdateStats BatchedDDPG::take_update_stats(std::int64_t k) {
   UpdateStats s;
   auto& count = counts_[static_cast<std::size_t>(k)];
+  auto& actor_count = actor_counts_[static_cast<std::size_t>(k)];
   s.updates = count;
   torch::NoGradGuard no_grad;
   if (count > 0) {
     const double n = static_cast<double>(count);
     s.critic_loss = sum_critic_loss_[k].item<double>() / n;
-    s.actor_loss = sum_actor_loss_[k].item<double>() / n;
     s.mean_q = sum_q_[k].item<double>() / n;
   }
+  if (actor_count > 0) s.actor_loss = sum_actor_loss_[k].item<double>() / static_cast<double>(actor_count);
   sum_critic_loss_[k].zero_();
   sum_actor_loss_[k].zero_();
   sum_q_[k].zero_();
   count = 0;
+  actor_count = 0;
   return s;
 }
 
@@ -363,6 +373,7 @@ void BatchedDDPG::copy_agent(std::int64_t k, DDPG& to) const {
   sums.actor_loss.fill_(sum_actor_loss_[k].item<float>());
   sums.q.fill_(sum_q_[k].item<float>());
   sums.count = counts_[static_cast<std::size_t>(k)];
+  sums.actor_count = actor_counts_[static_cast<std::size_t>(k)];
 }
 
 void BatchedDDPG::load_agent(std::int64_t k, const DDPG& from) {
@@ -390,6 +401,7 @@ void BatchedDDPG::load_agent(std::int64_t k, const DDPG& from) {
     sum_actor_loss_[k].fill_(sums.actor_loss.item<float>());
     sum_q_[k].fill_(sums.q.item<float>());
     counts_[static_cast<std::size_t>(k)] = sums.count;
+    actor_counts_[static_cast<std::size_t>(k)] = sums.actor_count;
   }
 }
 

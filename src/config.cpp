@@ -17,7 +17,7 @@
 namespace ddpg {
 namespace {
 
-using Member = std::variant<std::string Config::*, std::uint64_t Config::*, int Config::*,
+using Member = std::variant<std::string Config::*, std::uint64_t Config::*, int Config::*, std::int64_t Config::*,
                             double Config::*, bool Config::*, std::vector<std::int64_t> Config::*>;
 
 struct Field {
@@ -31,15 +31,17 @@ struct Field {
 // themselves are Config's member initializers (the report) and paper_preset().
 const std::vector<Field>& fields() {
   static const std::vector<Field> table = {
-      {"preset", &Config::preset, "base values: report or paper (other keys override it)", "-"},
+      {"preset", &Config::preset, "base values: report, paper or cleanrl (other keys override it)", "-"},
       {"env", &Config::env, "environment id (ddpg env list)", "report: Pendulum-v1 or MountainCarContinuous-v0"},
       {"seed", &Config::seed, "seed of every random stream (envs, noise, sampling, init)", "report main.py: 1024"},
       {"device", &Config::device, "cpu, cuda, cuda:N or auto", "report: --cuda off"},
       {"threads", &Config::threads, "LibTorch intra-op threads (1 is fastest for these nets)", "measured, BENCHMARKS.md"},
       {"engine", &Config::engine, "update path: auto (the CPU engine where it applies) or reference (autograd)", "ours: cpu_engine.h"},
       {"cuda_graphs", &Config::cuda_graphs, "on CUDA, replay the batched update and acting as CUDA graphs (false: run them eagerly)", "ours: cuda_graph.h"},
-      {"episodes", &Config::episodes, "training episodes after the warm-up", "report main.py --episode 100 (figures: 300)"},
+      {"episodes", &Config::episodes, "training episodes after the warm-up (the budget unless total_timesteps > 0)", "report main.py --episode 100 (figures: 300)"},
+      {"total_timesteps", &Config::total_timesteps, "> 0: the budget in env steps, warm-up included; episodes is then unused", "CleanRL ddpg_continuous_action.py total_timesteps 1e6"},
       {"warmup_episodes", &Config::warmup_episodes, "episodes of uniform random actions, stored, no updates", "report main.py --warm-episode 2"},
+      {"warmup_steps", &Config::warmup_steps, "> 0 (with warmup_episodes 0): env steps 0..N-1 take uniform random actions; updates after step N", "CleanRL learning_starts 25e3"},
       {"test_episodes", &Config::test_episodes, "noise-free test episodes at each evaluation", "report main.py --test-episode 10"},
       {"test_every", &Config::test_every, "evaluate every K training episodes (0: only at the end)", "ours"},
       {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
@@ -57,6 +59,8 @@ const std::vector<Field>& fields() {
       {"critic_lr", &Config::critic_lr, "Adam learning rate of the critic", "report: 1e-3; paper: 1e-3"},
       {"critic_weight_decay", &Config::critic_weight_decay, "L2 weight decay of the critic (Adam)", "report: 0; paper: 1e-2"},
       {"mask_terminals", &Config::mask_terminals, "y = r at true terminals (bootstrap through truncations)", "report: false (never masks); correct: true"},
+      {"policy_frequency", &Config::policy_frequency, "the actor and both targets update on env steps t with t % N == 0 (the critic on every step)", "report: 1; CleanRL policy_frequency 2 (TD3's delay)"},
+      {"replay_with_replacement", &Config::replay_with_replacement, "draw a minibatch's indices with replacement", "report: false (random.sample); CleanRL: true (SB3's ReplayBuffer)"},
       {"noise", &Config::noise, "exploration noise: ou or gauss", "report --noise OU / Gauss"},
       {"ou_theta", &Config::ou_theta, "OU mean reversion theta", "report model.py: 0.15; paper 0.15"},
       {"ou_sigma", &Config::ou_sigma, "OU scale sigma", "report model.py: 0.2; paper 0.2"},
@@ -95,7 +99,8 @@ void insert_value(toml::table& t, const char* key, const Config& c, const Member
           toml::array a;
           for (auto x : v) a.push_back(x);
           t.insert_or_assign(key, std::move(a));
-        } else if constexpr (std::is_same_v<T, std::uint64_t> || std::is_same_v<T, int>) {
+        } else if constexpr (std::is_same_v<T, std::uint64_t> || std::is_same_v<T, int> ||
+                             std::is_same_v<T, std::int64_t>) {
           t.insert_or_assign(key, static_cast<std::int64_t>(v));
         } else {
           t.insert_or_assign(key, v);
@@ -151,7 +156,9 @@ void set_from_node(Config& c, const Field& f, const toml::node& node, const std:
         } else {
           if (!node.is_integer()) bad_type(key, source, "an integer");
           const std::int64_t x = *node.value<std::int64_t>();
-          if constexpr (std::is_same_v<T, std::uint64_t>) {
+          if constexpr (std::is_same_v<T, std::int64_t>) {
+            v = x;
+          } else if constexpr (std::is_same_v<T, std::uint64_t>) {
             if (x < 0) bad_type(key, source, "a non-negative integer");
             v = static_cast<std::uint64_t>(x);
           } else {
@@ -204,10 +211,45 @@ Config paper_preset() {
   return c;
 }
 
+// CleanRL's ddpg_continuous_action.py (vwxyzjn/cleanrl at fe8d8a03; line numbers there):
+// Args (lines 47-64), QNetwork and Actor (82-115), Adam (157-158), the loop (172-229).
+Config cleanrl_preset() {
+  Config c;
+  c.preset = "cleanrl";
+  c.total_timesteps = 1000000;        // total_timesteps = 1000000 (line 47)
+  c.episodes = 0;                     // the budget is in steps
+  c.warmup_episodes = 0;
+  c.warmup_steps = 25000;             // learning_starts = 25e3 (61): random actions before, updates after (174, 204)
+  c.actor_hidden = {256, 256};        // Actor: fc1, fc2 256, fc_mu, tanh (100-114)
+  c.critic_hidden = {256, 256};       // QNetwork: fc1(obs + act, 256), fc2, fc3 (85-93)
+  c.critic_action_layer = 1;          // torch.cat([x, a], 1) before fc1 (90)
+  c.final_layer_init = 0.0;           // PyTorch's default init
+  c.gamma = 0.99;                     // (53)
+  c.tau = 0.005;                      // (55)
+  c.batch_size = 256;                 // (57)
+  c.buffer_size = 1000000;            // buffer_size = int(1e6) (51)
+  c.actor_lr = 3e-4;                  // learning_rate = 3e-4 for both optimizers (49, 157-158)
+  c.critic_lr = 3e-4;
+  c.critic_weight_decay = 0.0;
+  c.mask_terminals = true;            // (1 - dones) with dones = terminations (198, 209; handle_timeout_termination=False)
+  c.policy_frequency = 2;             // policy_frequency = 2 (63): actor and targets when global_step % 2 == 0 (219-229)
+  c.replay_with_replacement = true;   // cleanrl_utils' SB3 ReplayBuffer samples indices with replacement
+  c.noise = "gauss";                  // actor(obs) + N(0, action_scale * exploration_noise) (178-179)
+  c.gauss_sigma = 0.1;                // exploration_noise = 0.1 (59), in the actor's [-1, 1] units
+  c.eps_start = 1.0;                  // no decay
+  c.eps_decay = 1.0;
+  c.eps_min = 0.0;
+  c.scale_actions = true;             // tanh * action_scale + action_bias (115)
+  c.clip_actions = true;              // .clip(low, high) (180)
+  c.checkpoint_every = 100;           // a 1e6 replay memory makes each checkpoint ~170 MB on the MuJoCo tasks
+  return c;
+}
+
 Config preset(const std::string& name) {
   if (name == "report") return report_preset();
   if (name == "paper") return paper_preset();
-  throw UsageError("unknown preset '" + name + "' (known: report, paper)");
+  if (name == "cleanrl") return cleanrl_preset();
+  throw UsageError("unknown preset '" + name + "' (known: report, paper, cleanrl)");
 }
 
 void apply_toml(Config& config, const std::string& toml_text, const std::string& source) {
@@ -275,11 +317,17 @@ void validate(const Config& c, const std::string& source) {
     for (const auto& id : registered_env_ids()) known += (known.empty() ? "" : ", ") + id;
     fail("env", "names an unknown environment '" + c.env + "' (known: " + known + ")");
   }
-  if (c.preset != "report" && c.preset != "paper") fail("preset", "must be report or paper");
+  if (c.preset != "report" && c.preset != "paper" && c.preset != "cleanrl") fail("preset", "must be report, paper or cleanrl");
   if (c.threads < 1) fail("threads", "must be >= 1");
   if (c.engine != "auto" && c.engine != "reference") fail("engine", "must be auto or reference, not '" + c.engine + "'");
-  if (c.episodes < 1) fail("episodes", "must be >= 1");
+  if (c.total_timesteps < 0) fail("total_timesteps", "must be >= 0 (0: the budget is episodes)");
+  if (c.total_timesteps == 0 && c.episodes < 1) fail("episodes", "must be >= 1 (or set total_timesteps)");
+  if (c.episodes < 0) fail("episodes", "must be >= 0");
   if (c.warmup_episodes < 0) fail("warmup_episodes", "must be >= 0");
+  if (c.warmup_steps < 0) fail("warmup_steps", "must be >= 0");
+  if (c.warmup_steps > 0 && c.warmup_episodes > 0)
+    fail("warmup_steps", "and warmup_episodes cannot both be > 0 (a warm-up of steps or of whole episodes)");
+  if (c.policy_frequency < 1) fail("policy_frequency", "must be >= 1");
   if (c.test_episodes < 0) fail("test_episodes", "must be >= 0");
   if (c.test_every < 0) fail("test_every", "must be >= 0");
   if (c.checkpoint_every < 0) fail("checkpoint_every", "must be >= 0");
@@ -319,7 +367,8 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 }
 
 bool resume_may_change(const std::string& key) {
-  return key == "episodes" || key == "checkpoint_every" || key == "keep_checkpoints" || key == "device" ||
+  return key == "episodes" || key == "total_timesteps" || key == "checkpoint_every" || key == "keep_checkpoints" ||
+         key == "device" ||
          key == "threads" || key == "engine" || key == "cuda_graphs";
 }
 
@@ -343,10 +392,11 @@ std::string to_toml(const Config& c) {
 std::string config_reference() {
   const Config report = report_preset();
   const Config paper = paper_preset();
-  std::string s = "| key | report (default) | paper | meaning | source |\n| --- | --- | --- | --- | --- |\n";
+  const Config cleanrl = cleanrl_preset();
+  std::string s = "| key | report (default) | paper | cleanrl | meaning | source |\n| --- | --- | --- | --- | --- | --- |\n";
   for (const auto& f : fields()) {
-    s += fmt::format("| `{}` | {} | {} | {} | {} |\n", f.key, value_text(report, f.member),
-                     value_text(paper, f.member), f.help, f.source);
+    s += fmt::format("| `{}` | {} | {} | {} | {} | {} |\n", f.key, value_text(report, f.member),
+                     value_text(paper, f.member), value_text(cleanrl, f.member), f.help, f.source);
   }
   return s;
 }

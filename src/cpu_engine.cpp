@@ -382,7 +382,7 @@ struct CpuEngine::Impl {
     }
   }
 
-  void update(const Batch& b) {
+  void update(const Batch& b, bool update_actor) {
     const cpu::Index n = b.states.size(0);
     const Config& c = agent.config();
     const float* s = b.states.data_ptr<float>();
@@ -413,6 +413,10 @@ struct CpuEngine::Impl {
     }
     critic.net.backward(critic_tape, d_q.data(), n, /*weight_grads=*/true, nullptr, scratch);
     critic.step();
+    *sums.critic_loss.data_ptr<float>() += loss * inv_n;
+    *sums.q.data_ptr<float>() += q_sum * inv_n;
+    ++sums.count;
+    if (!update_actor) return;  // policy_frequency: the actor and the targets wait for their step
 
     // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
     // against the just-updated critic, chaining dQ/da into the actor
@@ -430,16 +434,14 @@ struct CpuEngine::Impl {
     soft_update(actor_target, actor.net, static_cast<float>(c.tau));
     soft_update(critic_target, critic.net, static_cast<float>(c.tau));
 
-    *sums.critic_loss.data_ptr<float>() += loss * inv_n;
     *sums.actor_loss.data_ptr<float>() += -q_actor_sum * inv_n;
-    *sums.q.data_ptr<float>() += q_sum * inv_n;
-    ++sums.count;
+    ++sums.actor_count;
   }
 };
 
 CpuEngine::CpuEngine(DDPG& agent, UpdateSums& sums) : impl_(std::make_unique<Impl>(agent, sums)) {}
 CpuEngine::~CpuEngine() = default;
-void CpuEngine::update(const Batch& batch) { impl_->update(batch); }
+void CpuEngine::update(const Batch& batch, bool update_actor) { impl_->update(batch, update_actor); }
 void CpuEngine::act(const float* observation, float* action) { impl_->actor.net.forward_one(observation, action); }
 void CpuEngine::rebind() { impl_->bind(); }
 

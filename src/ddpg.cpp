@@ -103,9 +103,9 @@ void DDPG::act_as_policy(const float* observation, float* action) {
 }
 
 // The report's update() (DDPG-RL-final model.py), in its order.
-void DDPG::update(const Batch& b) {
+void DDPG::update(const Batch& b, bool update_actor) {
   if (engine_) {  // the same update as below, as plain loops on the CPU (cpu_engine.h)
-    engine_->update(b);
+    engine_->update(b, update_actor);
     return;
   }
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
@@ -122,6 +122,10 @@ void DDPG::update(const Batch& b) {
   critic_optimizer->zero_grad();
   critic_loss.backward();
   critic_optimizer->step();
+  if (!update_actor) {  // policy_frequency: the actor and the targets wait for their step
+    record(critic_loss, nullptr, q);
+    return;
+  }
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
   // against the just-updated critic
@@ -134,15 +138,17 @@ void DDPG::update(const Batch& b) {
   soft_update(*actor_target, *actor, config_.tau);
   soft_update(*critic_target, *critic, config_.tau);
 
-  record(critic_loss, actor_loss, q);
+  record(critic_loss, &actor_loss, q);
 }
 
-void DDPG::record(const torch::Tensor& critic_loss, const torch::Tensor& actor_loss, const torch::Tensor& q) {
+void DDPG::record(const torch::Tensor& critic_loss, const torch::Tensor* actor_loss, const torch::Tensor& q) {
   torch::NoGradGuard no_grad;
   sums_.critic_loss.add_(critic_loss);
-  sums_.actor_loss.add_(actor_loss);
   sums_.q.add_(q.mean());
   ++sums_.count;
+  if (!actor_loss) return;
+  sums_.actor_loss.add_(*actor_loss);
+  ++sums_.actor_count;
 }
 
 UpdateStats DDPG::take_update_stats() {
@@ -151,13 +157,14 @@ UpdateStats DDPG::take_update_stats() {
   if (s.updates > 0) {
     const double n = static_cast<double>(s.updates);
     s.critic_loss = sums_.critic_loss.item<double>() / n;
-    s.actor_loss = sums_.actor_loss.item<double>() / n;
     s.mean_q = sums_.q.item<double>() / n;
   }
+  if (sums_.actor_count > 0) s.actor_loss = sums_.actor_loss.item<double>() / static_cast<double>(sums_.actor_count);
   sums_.critic_loss.zero_();
   sums_.actor_loss.zero_();
   sums_.q.zero_();
   sums_.count = 0;
+  sums_.actor_count = 0;
   return s;
 }
 
@@ -198,6 +205,7 @@ void DDPG::save_state(torch::serialize::OutputArchive& archive) const {
                                   sums_.q.to(torch::kCPU, torch::kFloat64)});
   archive.write("update_sums", sums, /*is_buffer=*/true);
   archive.write("update_count", c10::IValue(sums_.count));
+  archive.write("actor_update_count", c10::IValue(sums_.actor_count));
 }
 
 void DDPG::load_state(torch::serialize::InputArchive& archive) {
@@ -219,6 +227,9 @@ void DDPG::load_state(torch::serialize::InputArchive& archive) {
   sums_.actor_loss.fill_(s[1].item<double>());
   sums_.q.fill_(s[2].item<double>());
   sums_.count = count.toInt();
+  // Checkpoints written before policy_frequency existed stepped the actor on every update.
+  c10::IValue actor_count;
+  sums_.actor_count = archive.try_read("actor_update_count", actor_count) ? actor_count.toInt() : sums_.count;
   if (engine_) engine_->rebind();  // the optimizers' state is new memory too
 }
 

@@ -7,12 +7,13 @@
 namespace ddpg {
 
 ReplayBuffer::ReplayBuffer(std::int64_t capacity, std::int64_t observation_size,
-                           std::int64_t action_size, torch::Device device)
+                           std::int64_t action_size, torch::Device device, bool with_replacement)
     : capacity_(capacity),
       observation_size_(observation_size),
       action_size_(action_size),
       device_(device),
-      taken_(static_cast<std::size_t>(capacity), 0) {
+      with_replacement_(with_replacement),
+      taken_(with_replacement ? 0 : static_cast<std::size_t>(capacity), 0) {
   if (capacity < 1) throw std::invalid_argument("replay capacity must be >= 1");
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
   states = torch::zeros({capacity, observation_size}, f);
@@ -49,9 +50,10 @@ void ReplayBuffer::add(const float* state, const float* action, double reward,
 }
 
 void ReplayBuffer::save(torch::serialize::OutputArchive& archive) const {
+  // The rows in use only: a 1e6 ring is mostly empty early in a run.
   for (auto [name, t] : {std::pair{"states", &states}, std::pair{"actions", &actions}, std::pair{"rewards", &rewards},
                          std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}})
-    archive.write(name, *t, /*is_buffer=*/true);
+    archive.write(name, t->narrow(0, 0, size_), /*is_buffer=*/true);
   archive.write("size", c10::IValue(size_));
   archive.write("position", c10::IValue(position_));
 }
@@ -68,8 +70,11 @@ void ReplayBuffer::load(torch::serialize::InputArchive& archive) {
                          std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}}) {
     torch::Tensor saved;
     archive.read(name, saved, /*is_buffer=*/true);
-    if (saved.sizes() != t->sizes()) throw std::invalid_argument(std::string("replay tensor '") + name + "' has the wrong shape");
-    t->copy_(saved);
+    // The rows in use; checkpoints before this one held the whole ring.
+    const bool whole = saved.dim() == 2 && saved.size(0) == capacity_;
+    if (saved.dim() != 2 || saved.size(1) != t->size(1) || (saved.size(0) != n && !whole))
+      throw std::invalid_argument(std::string("replay tensor '") + name + "' has the wrong shape");
+    (whole ? *t : t->narrow(0, 0, n)).copy_(saved);
   }
   size_ = n;
   position_ = p;
@@ -80,6 +85,10 @@ void ReplayBuffer::draw_indices(std::int64_t batch_size, Rng& rng) {
     throw std::invalid_argument("cannot sample " + std::to_string(batch_size) + " transitions from " +
                                 std::to_string(size_));
   indices_.resize(static_cast<std::size_t>(batch_size));
+  if (with_replacement_) {
+    for (auto& i : indices_) i = static_cast<std::int64_t>(rng.index(static_cast<std::uint64_t>(size_)));
+    return;
+  }
   // Rejection sampling of distinct indices; a stamp array instead of a set
   // (batch << size in practice, so retries are rare).
   if (++generation_ == 0) {

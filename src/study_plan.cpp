@@ -20,6 +20,7 @@ namespace ddpg::study_plan {
 namespace {
 
 long long expected_steps(const Config& c) {
+  if (c.total_timesteps > 0) return c.total_timesteps;
   return static_cast<long long>(c.warmup_episodes + c.episodes) * make_env(c.env)->spec().max_episode_steps;
 }
 

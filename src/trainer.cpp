@@ -73,8 +73,9 @@ class Agents {
   // mu(s_k) into mu[k] for the runs k in `who`.
   virtual void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) = 0;
   virtual ReplayBuffer& replay(int k) = 0;
-  // One update of each agent k in `who`, on a minibatch its sampling generator draws.
-  virtual void update(const std::vector<int>& who, const std::vector<Rng*>& sampling) = 0;
+  // One update of each agent k in `who`, on a minibatch its sampling generator draws; its actor
+  // and targets too where `actor` says so (policy_frequency).
+  virtual void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) = 0;
   virtual UpdateStats take_update_stats(int k) = 0;
   // The noise-free policy of run k for its test episodes, in the actor's output units.
   virtual DDPG& test_agent(int k) = 0;
@@ -87,13 +88,15 @@ class Agents {
 class OneAgent final : public Agents {
  public:
   OneAgent(const Config& c, std::int64_t obs, std::int64_t act, torch::Device device)
-      : agent_(c, obs, act, device), replay_(c.buffer_size, obs, act, device), batch_size_(c.batch_size) {}
+      : agent_(c, obs, act, device),
+        replay_(c.buffer_size, obs, act, device, c.replay_with_replacement),
+        batch_size_(c.batch_size) {}
   void act(const std::vector<int>&, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
     agent_.act(s[0], mu[0]);
   }
   ReplayBuffer& replay(int) override { return replay_; }
-  void update(const std::vector<int>&, const std::vector<Rng*>& sampling) override {
-    agent_.update(replay_.sample(batch_size_, *sampling[0]));
+  void update(const std::vector<int>&, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
+    agent_.update(replay_.sample(batch_size_, *sampling[0]), actor[0]);
   }
   UpdateStats take_update_stats(int) override { return agent_.take_update_stats(); }
   DDPG& test_agent(int) override { return agent_; }
@@ -123,10 +126,12 @@ class BatchedAgents final : public Agents {
     cpu.device = "cpu";
     cpu.engine = "auto";
     scratch_ = std::make_unique<DDPG>(cpu, obs, act, torch::kCPU);
-    for (const auto& c : configs) replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act));
+    for (const auto& c : configs)
+      replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act, torch::kCPU, c.replay_with_replacement));
     obs_rows_.assign(static_cast<std::size_t>(batched_.size() * obs), 0.0f);
     mu_rows_.assign(static_cast<std::size_t>(batched_.size() * act), 0.0f);
     updating_.assign(static_cast<std::size_t>(batched_.size()), false);
+    actor_updating_.assign(static_cast<std::size_t>(batched_.size()), false);
   }
   void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
     for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + who[i] * obs_);
@@ -134,13 +139,15 @@ class BatchedAgents final : public Agents {
     for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
   }
   ReplayBuffer& replay(int k) override { return *replays_[static_cast<std::size_t>(k)]; }
-  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling) override {
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
     std::fill(updating_.begin(), updating_.end(), false);
+    std::fill(actor_updating_.begin(), actor_updating_.end(), false);
     for (std::size_t i = 0; i < who.size(); ++i) {
       replay(who[i]).sample_rows(batch_size_, *sampling[i], batched_.minibatch_rows(who[i]));
       updating_[static_cast<std::size_t>(who[i])] = true;
+      actor_updating_[static_cast<std::size_t>(who[i])] = actor[i];
     }
-    batched_.update(updating_);
+    batched_.update(updating_, actor_updating_);
   }
   UpdateStats take_update_stats(int k) override { return batched_.take_update_stats(k); }
   DDPG& test_agent(int k) override {
@@ -177,7 +184,7 @@ class BatchedAgents final : public Agents {
   std::unique_ptr<DDPG> scratch_;
   std::vector<std::unique_ptr<ReplayBuffer>> replays_;
   std::vector<float> obs_rows_, mu_rows_;
-  std::vector<bool> updating_;
+  std::vector<bool> updating_, actor_updating_;
 };
 
 // ---- one run ----------------------------------------------------------------------------
@@ -207,8 +214,14 @@ class Run {
 
   const Config& config() const { return config_; }
   const Env& env() const { return *env_; }
-  bool complete() const { return p_.episode >= config_.warmup_episodes + config_.episodes && !p_.in_episode; }
-  bool warming_up() const { return p_.episode < config_.warmup_episodes; }
+  // The budget: total_timesteps env steps (ending mid-episode, as CleanRL's loop), else episodes.
+  bool budget_spent() const {
+    return config_.total_timesteps > 0 ? p_.total_steps >= config_.total_timesteps
+                                       : p_.episode >= config_.warmup_episodes + config_.episodes;
+  }
+  bool complete() const { return budget_spent() && (config_.total_timesteps > 0 || !p_.in_episode); }
+  // Random actions: whole warm-up episodes (the report's), or the first warmup_steps steps (CleanRL's learning_starts).
+  bool warming_up() const { return p_.episode < config_.warmup_episodes || p_.total_steps < config_.warmup_steps; }
   int training_episode() const { return p_.episode - config_.warmup_episodes; }
   const float* observation() const { return p_.observation.data(); }
   float* mu() { return mu_.data(); }
@@ -223,7 +236,7 @@ class Run {
   void begin_episode_if_needed() {
     if (p_.in_episode) return;
     // Initialize the random process N; receive the initial observation s_1.
-    if (!warming_up()) {
+    if (training_episode() >= 0) {
       p_.eps = eps_schedule_(training_episode());
       noise_->on_episode_start();
     }
@@ -257,7 +270,14 @@ class Run {
     return r;
   }
 
-  bool updates_now(const ReplayBuffer& replay) const { return !warming_up() && replay.size() >= config_.batch_size; }
+  // After a step: whether the agent updates, and whether its actor and targets do too. With warmup_steps
+  // W, updates follow step t (0-based) for t > W, as CleanRL's `global_step > learning_starts`; the
+  // actor's, on the steps t with t % policy_frequency == 0.
+  bool updates_now(const ReplayBuffer& replay) const {
+    if (warming_up() || replay.size() < config_.batch_size) return false;
+    return config_.warmup_steps == 0 || p_.total_steps - 1 > config_.warmup_steps;
+  }
+  bool actor_updates_now() const { return (p_.total_steps - 1) % config_.policy_frequency == 0; }
 
   // After the update: the step's return, the next state, and the end of the episode.
   void after_step(const StepResult& r, Agents& agents, const TrainObserver& observer) {
@@ -265,6 +285,7 @@ class Run {
     ++p_.episode_length;
     p_.observation.swap(s2_);
     if (r.terminated || r.truncated) end_episode(agents, observer);
+    else if (config_.total_timesteps > 0 && budget_spent()) end_of_steps(agents, observer);
   }
 
   void save_checkpoint(Agents& agents) {
@@ -290,16 +311,17 @@ class Run {
     TrainResult result;
     result.run_dir = files_.dir();
     result.total_steps = p_.total_steps;
-    result.episodes = config_.episodes;
+    result.episodes = training_episode();  // complete training episodes
     result.wall_seconds = wall_seconds();
-    result.steps_per_second = static_cast<double>(p_.total_steps - std::max(steps_at_start_, p_.warmup_steps)) /
+    const std::int64_t warmup = std::max<std::int64_t>(p_.warmup_steps, std::min<std::int64_t>(p_.total_steps, config_.warmup_steps));
+    result.steps_per_second = static_cast<double>(p_.total_steps - std::max(steps_at_start_, warmup)) /
                               std::max(seconds_since(session_start_), 1e-9);
     if (!p_.final_returns.empty()) {
       const Summary s = summarize(p_.final_returns);
       result.final_test_mean = s.mean;
       result.final_test_std = s.std;
     }
-    RunSummary summary{config_.env, config_.noise, config_.seed, config_.episodes, p_.total_steps,
+    RunSummary summary{config_.env, config_.noise, config_.seed, result.episodes, p_.total_steps,
                        p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
                        result.steps_per_second, device, config_.threads};
     if (p_.best_after_episode >= 0) {
@@ -308,7 +330,7 @@ class Run {
       summary.best_total_steps = p_.best_total_steps;
     }
     files_.finish(agents.final_agent(index_), actions_,
-                  policy_metadata(config_, env_->spec(), p_.total_steps, config_.episodes, result.final_test_mean),
+                  policy_metadata(config_, env_->spec(), p_.total_steps, result.episodes, result.final_test_mean),
                   summary);
     return result;
   }
@@ -330,11 +352,17 @@ class Run {
       check_finite(record.stats.actor_loss, "the actor loss");
     }
     files_.record_episode(record);
-    const bool last = k + 1 == config_.episodes;
+    const bool last = budget_spent();
     if (config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0)))
       evaluate(k, agents.test_agent(index_), observer);
     if (last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)) save_checkpoint(agents);
     if (observer.on_episode) observer.on_episode(index_, record);
+  }
+
+  // The step budget ran out mid-episode: the final test and checkpoint; the episode stays unrecorded.
+  void end_of_steps(Agents& agents, const TrainObserver& observer) {
+    if (config_.test_episodes > 0) evaluate(training_episode() - 1, agents.test_agent(index_), observer);
+    save_checkpoint(agents);
   }
 
   void evaluate(int after_episode, DDPG& agent, const TrainObserver& observer) {
@@ -453,6 +481,7 @@ std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agen
   std::vector<float*> mu;
   std::vector<Rng*> sampling;
   std::vector<StepResult> stepped(runs.size());
+  std::vector<bool> actor_updating;
   while (!active.empty()) {
     // Select a_t = mu(s_t) + eps_k N_t: mu of every run past its warm-up, together
     acting.clear(), s.clear(), mu.clear();
@@ -466,17 +495,18 @@ std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agen
     }
     if (!acting.empty()) agents.act(acting, s, mu);
     // Execute a_t, observe r_t and s_{t+1}, store the transition: each run in its own env
-    updating.clear(), sampling.clear();
+    updating.clear(), sampling.clear(), actor_updating.clear();
     for (int k : active) {
       Run& run = *runs[static_cast<std::size_t>(k)];
       stepped[static_cast<std::size_t>(k)] = run.step(agents.replay(k));
       if (run.updates_now(agents.replay(k))) {
         updating.push_back(k);
         sampling.push_back(&run.sampling_rng());
+        actor_updating.push_back(run.actor_updates_now());
       }
     }
     // Sample a minibatch for each; update critics, actors and targets
-    if (!updating.empty()) agents.update(updating, sampling);
+    if (!updating.empty()) agents.update(updating, sampling, actor_updating);
     std::vector<int> still;
     for (int k : active) {
       Run& run = *runs[static_cast<std::size_t>(k)];

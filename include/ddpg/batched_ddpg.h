@@ -71,8 +71,9 @@ class BatchedDDPG {
   // Where agent k's minibatch goes before update(): N rows of s, a, r, s', terminal
   // (ReplayBuffer::sample_rows), in host memory the device copies from.
   float* minibatch_rows(std::int64_t k);
-  // One update of the agents whose `updating` is true, on their minibatches.
-  void update(const std::vector<bool>& updating);
+  // One update of the agents whose `updating` is true, on their minibatches; of those, the agents
+  // whose `actor_updating` is false step only their critic (policy_frequency). Empty: all that update.
+  void update(const std::vector<bool>& updating, const std::vector<bool>& actor_updating = {});
   // Agent k's means since its last take_update_stats().
   UpdateStats take_update_stats(std::int64_t k);
 
@@ -119,10 +120,10 @@ class BatchedDDPG {
   Net actor_, critic_, actor_target_, critic_target_;
   // The update's and acting's inputs and outputs: fixed device tensors (a CUDA graph reads and writes
   // fixed addresses) with pinned host copies.
-  torch::Tensor batch_, updating_, obs_in_, actions_out_;  // updating_ [K] bool
-  torch::Tensor batch_host_, updating_host_, obs_host_, actions_host_;
+  torch::Tensor batch_, updating_, actor_updating_, obs_in_, actions_out_;  // updating_ [K] bool
+  torch::Tensor batch_host_, updating_host_, actor_updating_host_, obs_host_, actions_host_;
   torch::Tensor sum_critic_loss_, sum_actor_loss_, sum_q_;  // [K] running sums, on the device
-  std::vector<std::int64_t> counts_;                         // updates per agent since its stats were taken
+  std::vector<std::int64_t> counts_, actor_counts_;          // updates per agent since its stats were taken
   std::unique_ptr<CopyFence> inputs_copied_, observations_copied_;  // guard the pinned host copies
   std::unique_ptr<GraphedCall> update_call_, act_call_;
 };

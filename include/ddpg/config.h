@@ -3,7 +3,8 @@
 //
 // The defaults are the "report" preset: exactly what the report's PyTorch
 // code (main.py / model.py of DDPG-RL-final) does. paper_preset() gives the
-// setup of Lillicrap et al. 2015. Every key is documented in config.cpp's
+// setup of Lillicrap et al. 2015, cleanrl_preset() CleanRL's
+// ddpg_continuous_action.py. Every key is documented in config.cpp's
 // field table (shown by `ddpg train --help-config`); config files are flat
 // TOML with those keys; `--set key=value` overrides on the command line.
 #include <cstdint>
@@ -23,7 +24,9 @@ struct Config {
 
   // Budget
   int episodes = 100;
+  std::int64_t total_timesteps = 0;  // > 0: the budget in env steps, warm-up included (episodes unused)
   int warmup_episodes = 2;
+  int warmup_steps = 0;  // > 0: the first N env steps take random actions (CleanRL's learning_starts)
   int test_episodes = 10;
   int test_every = 10;
   int checkpoint_every = 10;  // episodes; 0 = only at the end
@@ -45,6 +48,8 @@ struct Config {
   double critic_lr = 1e-3;
   double critic_weight_decay = 0.0;
   bool mask_terminals = false;
+  int policy_frequency = 1;            // the actor and both targets update on every N-th env step
+  bool replay_with_replacement = false;  // minibatch indices drawn with replacement (SB3's buffer)
 
   // Exploration
   std::string noise = "ou";
@@ -68,6 +73,7 @@ struct Config {
 
 Config report_preset();
 Config paper_preset();
+Config cleanrl_preset();
 // Throws UsageError for an unknown name.
 Config preset(const std::string& name);
 

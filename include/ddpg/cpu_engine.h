@@ -43,7 +43,7 @@ class CpuEngine {
   CpuEngine(const CpuEngine&) = delete;
   CpuEngine& operator=(const CpuEngine&) = delete;
 
-  void update(const Batch& batch);
+  void update(const Batch& batch, bool update_actor = true);
   void act(const float* observation, float* action);
   // After something gave the parameters or the optimizer state new memory (a checkpoint load).
   void rebind();

@@ -24,9 +24,9 @@ torch::Tensor td_target(const torch::Tensor& rewards, const torch::Tensor& termi
 
 // Means over the updates since the last take_update_stats().
 struct UpdateStats {
-  std::int64_t updates = 0;
+  std::int64_t updates = 0;  // critic steps
   double critic_loss = 0.0;  // MSE(Q(s,a), y)
-  double actor_loss = 0.0;   // -mean Q(s, mu(s))
+  double actor_loss = 0.0;   // -mean Q(s, mu(s)), over the updates that stepped the actor
   double mean_q = 0.0;       // mean Q(s, a) of the sampled batches
 };
 
@@ -34,7 +34,8 @@ struct UpdateStats {
 // (no host synchronization inside an update).
 struct UpdateSums {
   torch::Tensor critic_loss, actor_loss, q;
-  std::int64_t count = 0;
+  std::int64_t count = 0;        // critic steps
+  std::int64_t actor_count = 0;  // actor steps (fewer with policy_frequency > 1)
 };
 
 // torch::optim::Adam's state for one parameter (step count, moments). Adam
@@ -58,8 +59,9 @@ class DDPG {
   void act_as_policy(const float* observation, float* action);
 
   // One update on a minibatch, in the reference's order: critic step, actor
-  // step against the just-updated critic, soft update of both targets.
-  void update(const Batch& batch);
+  // step against the just-updated critic, soft update of both targets. With
+  // update_actor false (policy_frequency > 1) only the critic steps.
+  void update(const Batch& batch, bool update_actor = true);
   UpdateStats take_update_stats();
 
   // All four networks in one file (agent.pt); load() restores them into this agent.
@@ -88,7 +90,7 @@ class DDPG {
   std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
 
  private:
-  void record(const torch::Tensor& critic_loss, const torch::Tensor& actor_loss, const torch::Tensor& q);
+  void record(const torch::Tensor& critic_loss, const torch::Tensor* actor_loss, const torch::Tensor& q);
 
   Config config_;
   std::int64_t observation_size_, action_size_;

@@ -22,15 +22,17 @@ struct Batch {
 
 class ReplayBuffer {
  public:
+  // with_replacement: a minibatch's indices are drawn independently (SB3's ReplayBuffer, CleanRL);
+  // without (the default): N distinct ones, as the report's random.sample.
   ReplayBuffer(std::int64_t capacity, std::int64_t observation_size, std::int64_t action_size,
-               torch::Device device = torch::kCPU);
+               torch::Device device = torch::kCPU, bool with_replacement = false);
 
   // Overwrites the oldest transition once full.
   void add(const float* state, const float* action, double reward, const float* next_state,
            bool terminated);
 
-  // N distinct transitions drawn uniformly (without replacement within the
-  // batch, like the reference's random.sample). Requires size() >= N.
+  // N transitions drawn uniformly: distinct ones (without replacement within the batch, like the
+  // reference's random.sample), or independently when with_replacement. Requires size() >= N.
   const Batch& sample(std::int64_t batch_size, Rng& rng);
   // The same draw as sample(), written as N packed rows of s, a, r, s', terminal
   // (obs + act + 1 + obs + 1 floats each) at `rows` (BatchedDDPG::minibatch_rows).
@@ -54,6 +56,7 @@ class ReplayBuffer {
   std::int64_t capacity_, observation_size_, action_size_;
   std::int64_t size_ = 0, position_ = 0;
   torch::Device device_;
+  bool with_replacement_;
   Batch batch_;
   torch::Tensor index_cpu_, index_device_;
   std::vector<std::int64_t> indices_;

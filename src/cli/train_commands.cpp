@@ -50,18 +50,23 @@ extern "C" void on_stop_signal(int sig) {
 // plain line every `every` episodes and at the end.
 class ProgressLine {
  public:
-  ProgressLine(int episodes, bool interactive) : episodes_(episodes), interactive_(interactive) {}
+  // The budget: `episodes` training episodes, or `total_steps` env steps when > 0.
+  ProgressLine(int episodes, std::int64_t total_steps, bool interactive)
+      : episodes_(episodes), total_steps_(total_steps), interactive_(interactive) {}
   void operator()(int, const EpisodeRecord& r) {
     if (!first_) first_ = r;  // where this session began
-    const bool last = r.episode + 1 == episodes_;
+    const bool last = total_steps_ > 0 ? false : r.episode + 1 == episodes_;
     if (!interactive_ && (r.episode + 1) % 10 != 0 && !last) return;
     const double elapsed = std::chrono::duration<double>(Clock::now() - t0_).count();
     const auto steps = r.total_steps - (first_->total_steps - first_->length);
     const double rate = static_cast<double>(steps) / std::max(elapsed, 1e-9);
     const int done = r.episode + 1 - first_->episode;
-    const double eta = elapsed / std::max(done, 1) * (episodes_ - r.episode - 1);
-    const std::string line = fmt::format("episode {}/{}  return {:9.2f}  eps {:.3f}  {:6.0f} steps/s  ETA {}",
-                                         r.episode + 1, episodes_, r.episode_return, r.eps, rate, duration_text(eta));
+    const double eta = total_steps_ > 0 ? static_cast<double>(total_steps_ - r.total_steps) / std::max(rate, 1e-9)
+                                        : elapsed / std::max(done, 1) * (episodes_ - r.episode - 1);
+    const std::string where = total_steps_ > 0 ? fmt::format("episode {}, step {}/{}", r.episode + 1, r.total_steps, total_steps_)
+                                               : fmt::format("episode {}/{}", r.episode + 1, episodes_);
+    const std::string line = fmt::format("{}  return {:9.2f}  eps {:.3f}  {:6.0f} steps/s  ETA {}", where,
+                                         r.episode_return, r.eps, rate, duration_text(eta));
     if (interactive_) std::cout << '\r' << line << "\033[K" << (last ? "\n" : "") << std::flush;
     else std::cout << line << std::endl;
   }
@@ -69,6 +74,7 @@ class ProgressLine {
  private:
   using Clock = std::chrono::steady_clock;
   int episodes_;
+  std::int64_t total_steps_;
   bool interactive_;
   Clock::time_point t0_ = Clock::now();
   std::optional<EpisodeRecord> first_;
@@ -163,6 +169,7 @@ struct TrainArgs {
   std::vector<std::string> overrides;
   long long seed = -1;
   std::string device;
+  std::string env;
   std::string out;
   int render_every = 0;
   bool help_config = false;
@@ -182,9 +189,10 @@ int run_train(const TrainArgs& args) {
               << config_reference();
     return 0;
   }
-  if (!args.resume_dir.empty() && (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty()))
+  if (!args.resume_dir.empty() &&
+      (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.env.empty()))
     throw UsageError("--resume takes the run's own config: use --set for the keys that may change, not "
-                     "--config, --preset or --out");
+                     "--config, --preset, --env or --out");
   // A group: its file, or a directory with one (group.toml, from --seeds).
   std::string group_file = args.group_file;
   std::error_code ec;
@@ -192,7 +200,7 @@ int run_train(const TrainArgs& args) {
     group_file = (std::filesystem::path(args.resume_dir) / "group.toml").string();
   if (!group_file.empty()) {
     if (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.seeds.empty() ||
-        args.seed >= 0)
+        args.seed >= 0 || !args.env.empty())
       throw UsageError("--group (and --resume of a group) take the runs' own configs: only --set and --device apply");
     std::vector<GroupRun> runs = read_group_file(group_file);
     for (auto& r : runs) {
@@ -221,6 +229,7 @@ int run_train(const TrainArgs& args) {
     source = args.config_path;
   }
   for (const auto& o : args.overrides) apply_override(config, o);
+  if (!args.env.empty()) config.env = args.env;
   if (args.seed >= 0) config.seed = static_cast<std::uint64_t>(args.seed);
   if (!args.device.empty()) config.device = args.device;
   validate(config, args.overrides.empty() ? source : source + " with --set");
@@ -254,22 +263,27 @@ int run_train(const TrainArgs& args) {
   const std::string run_dir =
       !args.resume_dir.empty() ? args.resume_dir : args.out.empty() ? default_run_dir(config) : args.out;
   TrainOptions options;
-  options.observer.on_episode = ProgressLine(config.episodes, isatty(STDOUT_FILENO));
+  options.observer.on_episode = ProgressLine(config.episodes, config.total_timesteps, isatty(STDOUT_FILENO));
   if (args.render_every > 0) options.observer.watch_test_episode = test_episode_gifs(config, run_dir, args.render_every);
   print_resume_messages(options.observer);
   options.stop_signal = install_stop_handlers();
   TrainResult r;
   if (!args.resume_dir.empty()) {
-    std::cout << fmt::format("ddpg train: resuming {} ({} episodes)\n", args.resume_dir, config.episodes) << std::flush;
+    const std::string budget = config.total_timesteps > 0 ? fmt::format("{} env steps", config.total_timesteps)
+                                                          : fmt::format("{} episodes", config.episodes);
+    std::cout << fmt::format("ddpg train: resuming {} ({})\n", args.resume_dir, budget) << std::flush;
     r = resume(args.resume_dir, config, options);
     if (r.already_complete) {
-      std::cout << "nothing to do: the run has completed its " << config.episodes << " episodes\n";
+      std::cout << "nothing to do: the run has completed its " << budget << "\n";
       return 0;
     }
   } else {
-    std::cout << fmt::format("ddpg train: {} / {} noise / seed {} / {} episodes (+{} warm-up) on {} -> {}\n",
-                             config.env, config.noise, config.seed, config.episodes, config.warmup_episodes,
-                             config.device, run_dir)
+    const std::string budget =
+        config.total_timesteps > 0
+            ? fmt::format("{} env steps ({} random first)", config.total_timesteps, config.warmup_steps)
+            : fmt::format("{} episodes (+{} warm-up)", config.episodes, config.warmup_episodes);
+    std::cout << fmt::format("ddpg train: {} / {} preset / {} noise / seed {} / {} on {} -> {}\n", config.env,
+                             config.preset, config.noise, config.seed, budget, config.device, run_dir)
               << std::flush;
     r = train(config, run_dir, options);
   }
@@ -354,7 +368,8 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
   train->add_option("--config", args->config_path, "TOML config file (configs/*.toml)");
   train->add_option("--resume", args->resume_dir, "continue the run in this directory from its latest checkpoint");
-  train->add_option("--preset", args->preset_name, "base preset: report (default) or paper");
+  train->add_option("--preset", args->preset_name, "base preset: report (default), paper or cleanrl");
+  train->add_option("--env", args->env, "environment id (ddpg env list; overrides the config's)");
   train->add_option("--set", args->overrides, "override a key: --set gamma=0.99 (repeatable)");
   train->add_option("--seed", args->seed, "seed (overrides the config's)")->check(kNonNegative);
   train->add_option("--seeds", args->seeds,
