@@ -44,10 +44,7 @@ std::vector<torch::Tensor> layer_parameters(const LayerStack& stack) {
   return out;
 }
 
-LayerStack layers_of(const torch::nn::Module& net) {
-  if (const auto* a = dynamic_cast<const ActorImpl*>(&net)) return a->layers();
-  return dynamic_cast<const CriticImpl&>(net).layers();
-}
+LayerStack layers_of(const torch::nn::Module& net) { return dynamic_cast<const NetworkImpl&>(net).layers(); }
 
 torch::Tensor activate(const torch::Tensor& y, Activation a) {
   if (a == Activation::kRelu) return torch::relu(y);
@@ -65,6 +62,7 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
       device_(device) {
   if (configs.empty()) throw std::invalid_argument("a batch of agents needs at least one");
   const Config& c = configs.front();
+  if (const std::string why = unsupported(c); !why.empty()) throw std::invalid_argument("BatchedDDPG: " + why);
   batch_size_ = c.batch_size;
   gamma_ = c.gamma;
   tau_ = c.tau;
@@ -130,6 +128,10 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
 }
 
 BatchedDDPG::~BatchedDDPG() = default;
+
+std::string BatchedDDPG::unsupported(const Config& c) {
+  return c.batch_norm ? "it does not compute batch normalization (batch_norm = true)" : "";
+}
 
 std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::int64_t act, std::int64_t agents) {
   // Counted per agent from the shapes make_net() and update_on_device() use (4-byte floats,

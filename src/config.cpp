@@ -51,6 +51,8 @@ const std::vector<Field>& fields() {
       {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1 or 2)", "report: 1; paper: 2"},
       {"final_layer_init", &Config::final_layer_init, "U(+-x) init of both final layers; 0 = PyTorch default", "report: 0; paper: 3e-3"},
+      {"batch_norm", &Config::batch_norm, "batch normalization of the state input, every actor layer's input and the critic's up to the action", "paper sec. 3 and 7; report: none"},
+      {"target_batch_norm", &Config::target_batch_norm, "the target networks normalize with their running statistics (soft-updated, eval mode) or each minibatch's (batch, train mode)", "ours (the paper does not say)"},
       {"gamma", &Config::gamma, "discount factor", "report: 0.95; paper: 0.99"},
       {"tau", &Config::tau, "soft target update rate", "report: 0.01; paper: 0.001"},
       {"batch_size", &Config::batch_size, "minibatch size N", "report: 256; paper: 64"},
@@ -197,6 +199,7 @@ Config paper_preset() {
   c.critic_hidden = {400, 300};
   c.critic_action_layer = 2;
   c.final_layer_init = 3e-3;
+  c.batch_norm = true;
   c.gamma = 0.99;
   c.tau = 0.001;
   c.batch_size = 64;
@@ -339,6 +342,8 @@ void validate(const Config& c, const std::string& source) {
   }
   if (c.critic_action_layer != 1 && c.critic_action_layer != 2) fail("critic_action_layer", "must be 1 or 2");
   if (!(c.final_layer_init >= 0 && c.final_layer_init < 1)) fail("final_layer_init", "must be in [0, 1)");
+  if (c.target_batch_norm != "running" && c.target_batch_norm != "batch")
+    fail("target_batch_norm", "must be running or batch, not '" + c.target_batch_norm + "'");
   if (!(c.gamma >= 0 && c.gamma <= 1)) fail("gamma", "must be in [0, 1]");
   if (!(c.tau > 0 && c.tau <= 1)) fail("tau", "must be in (0, 1]");
   if (c.buffer_size < 1) fail("buffer_size", "must be >= 1");

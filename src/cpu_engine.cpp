@@ -299,6 +299,7 @@ std::string cpu_engine_unsupported(const DDPG& agent) {
   return "this build has no BLAS for it (install libopenblas-dev and reconfigure)";
 #else
   if (!agent.device().is_cpu()) return "it runs on the CPU only, and the device is " + agent.device().str();
+  if (agent.actor->spec.batch_norm) return "it does not compute batch normalization (batch_norm = true)";
   for (const torch::nn::Module* net : {static_cast<const torch::nn::Module*>(agent.actor.get()),
                                        static_cast<const torch::nn::Module*>(agent.critic.get()),
                                        static_cast<const torch::nn::Module*>(agent.actor_target.get()),

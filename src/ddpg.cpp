@@ -52,21 +52,24 @@ DDPG::DDPG(const Config& config, std::int64_t observation_size, std::int64_t act
     : config_(config), observation_size_(observation_size), action_size_(action_size), device_(device) {
   // Algorithm 1: random mu and Q, then the targets as copies. Built on the CPU
   // so the same seed gives the same initial weights on every device.
-  actor = Actor(observation_size, action_size, config.actor_hidden, config.final_layer_init);
-  actor_target = Actor(observation_size, action_size, config.actor_hidden, config.final_layer_init);
-  critic = Critic(observation_size, action_size, config.critic_hidden, config.critic_action_layer,
-                  config.final_layer_init);
-  critic_target = Critic(observation_size, action_size, config.critic_hidden, config.critic_action_layer,
-                         config.final_layer_init);
+  const NetworkSpec a = actor_spec(config, observation_size, action_size);
+  const NetworkSpec q = critic_spec(config, observation_size, action_size);
+  actor = Actor(a);
+  actor_target = Actor(a);
+  critic = Critic(q);
+  critic_target = Critic(q);
   hard_update(*actor_target, *actor);
   hard_update(*critic_target, *critic);
   actor->to(device);
   actor_target->to(device);
   critic->to(device);
   critic_target->to(device);
-  // Targets only ever enter under no_grad.
+  // Targets only ever enter under no_grad. With batch norm they normalize with their running
+  // statistics (eval mode), or, with target_batch_norm = "batch", with each minibatch's.
   for (auto& p : actor_target->parameters()) p.set_requires_grad(false);
   for (auto& p : critic_target->parameters()) p.set_requires_grad(false);
+  actor_target->train(config.target_batch_norm == "batch");
+  critic_target->train(config.target_batch_norm == "batch");
 
   actor_optimizer = std::make_unique<torch::optim::Adam>(actor->parameters(), torch::optim::AdamOptions(config.actor_lr));
   critic_optimizer = std::make_unique<torch::optim::Adam>(
@@ -92,13 +95,12 @@ void DDPG::act(const float* observation, float* action) {
     engine_->act(observation, action);
     return;
   }
-  act_as_policy(observation, action);
-}
-
-void DDPG::act_as_policy(const float* observation, float* action) {
   torch::NoGradGuard no_grad;
   act_input_.copy_(torch::from_blob(const_cast<float*>(observation), {1, observation_size_}, torch::kFloat32));
+  const bool bn = actor->spec.batch_norm;
+  if (bn) actor->eval();  // acting normalizes with the running statistics
   const auto mu = actor->forward(act_input_).to(torch::kCPU);
+  if (bn) actor->train();
   std::copy_n(mu.data_ptr<float>(), action_size_, action);
 }
 

@@ -2,67 +2,110 @@
 
 #include <torch/torch.h>
 
+#include "ddpg/config.h"
+
 namespace ddpg {
 namespace {
 
-void init_final_layer(torch::nn::Linear& layer, double bound) {
-  if (bound <= 0) return;  // keep PyTorch's default, as the report does
-  torch::NoGradGuard no_grad;
-  layer->weight.uniform_(-bound, bound);
-  layer->bias.uniform_(-bound, bound);
+torch::Tensor activate(const torch::Tensor& y, Activation a) {
+  if (a == Activation::kRelu) return torch::relu(y);
+  if (a == Activation::kTanh) return torch::tanh(y);
+  return y;
 }
 
 }  // namespace
 
-ActorImpl::ActorImpl(std::int64_t observation_size, std::int64_t action_size,
-                     std::vector<std::int64_t> hidden, double final_layer_init) {
-  linear1 = register_module("linear1", torch::nn::Linear(observation_size, hidden.at(0)));
-  linear2 = register_module("linear2", torch::nn::Linear(hidden.at(0), hidden.at(1)));
-  linear3 = register_module("linear3", torch::nn::Linear(hidden.at(1), action_size));
-  init_final_layer(linear3, final_layer_init);
+std::int64_t NetworkSpec::layer_input(std::size_t l) const {
+  return l == 0 ? input_size : hidden.at(l - 1);
 }
 
-torch::Tensor ActorImpl::forward(const torch::Tensor& state) {
-  auto y = torch::relu(linear1(state));
-  y = torch::relu(linear2(y));
-  return torch::tanh(linear3(y));
+std::int64_t NetworkSpec::layer_output(std::size_t l) const {
+  return l + 1 == layer_count() ? output_size : hidden.at(l);
 }
 
-LayerStack ActorImpl::layers() const {
-  return {{{linear1, Activation::kRelu}, {linear2, Activation::kRelu}, {linear3, Activation::kTanh}}};
+bool NetworkSpec::normalizes(std::size_t l) const {
+  return batch_norm && (second_input_layer < 0 || static_cast<int>(l) <= second_input_layer);
 }
 
-CriticImpl::CriticImpl(std::int64_t observation_size, std::int64_t action_size,
-                       std::vector<std::int64_t> hidden, int action_layer_, double final_layer_init)
-    : action_layer(action_layer_) {
-  const std::int64_t in1 = observation_size + (action_layer == 1 ? action_size : 0);
-  const std::int64_t in2 = hidden.at(0) + (action_layer == 2 ? action_size : 0);
-  linear1 = register_module("linear1", torch::nn::Linear(in1, hidden.at(0)));
-  linear2 = register_module("linear2", torch::nn::Linear(in2, hidden.at(1)));
-  linear3 = register_module("linear3", torch::nn::Linear(hidden.at(1), 1));
-  init_final_layer(linear3, final_layer_init);
+NetworkSpec actor_spec(const Config& c, std::int64_t observation_size, std::int64_t action_size) {
+  NetworkSpec s;
+  s.input_size = observation_size;
+  s.hidden = c.actor_hidden;
+  s.output_size = action_size;
+  s.output_activation = Activation::kTanh;
+  s.batch_norm = c.batch_norm;
+  s.final_layer_init = c.final_layer_init;
+  return s;
 }
 
-torch::Tensor CriticImpl::forward(const torch::Tensor& state, const torch::Tensor& action) {
-  if (action_layer == 1) {
-    auto x = torch::relu(linear1(torch::cat({state, action}, 1)));
-    x = torch::relu(linear2(x));
-    return linear3(x);
+NetworkSpec critic_spec(const Config& c, std::int64_t observation_size, std::int64_t action_size) {
+  NetworkSpec s;
+  s.input_size = observation_size;
+  s.second_input_size = action_size;
+  s.second_input_layer = c.critic_action_layer - 1;
+  s.hidden = c.critic_hidden;
+  s.output_size = 1;
+  s.batch_norm = c.batch_norm;
+  s.final_layer_init = c.final_layer_init;
+  return s;
+}
+
+NetworkImpl::NetworkImpl(NetworkSpec spec_) : spec(std::move(spec_)) {
+  const std::size_t L = spec.layer_count();
+  for (std::size_t l = 0; l < L; ++l) {
+    const std::int64_t in =
+        spec.layer_input(l) + (static_cast<int>(l) == spec.second_input_layer ? spec.second_input_size : 0);
+    // In the report's order: each layer's Linear, then its norm, so that one seed builds the same weights.
+    linear.push_back(register_module("linear" + std::to_string(l + 1), torch::nn::Linear(in, spec.layer_output(l))));
+    norm.push_back(spec.normalizes(l) ? register_module("bn" + std::to_string(l + 1),
+                                                        torch::nn::BatchNorm1d(spec.layer_input(l)))
+                                      : torch::nn::BatchNorm1d(nullptr));
   }
-  auto x = torch::relu(linear1(state));
-  x = torch::relu(linear2(torch::cat({x, action}, 1)));
-  return linear3(x);
+  if (spec.final_layer_init > 0) {  // else PyTorch's default init, as the report
+    torch::NoGradGuard no_grad;
+    linear.back()->weight.uniform_(-spec.final_layer_init, spec.final_layer_init);
+    linear.back()->bias.uniform_(-spec.final_layer_init, spec.final_layer_init);
+  }
 }
 
-LayerStack CriticImpl::layers() const {
-  return {{{linear1, Activation::kRelu}, {linear2, Activation::kRelu}, {linear3, Activation::kNone}},
-          /*second_input_layer=*/action_layer - 1};
+torch::Tensor NetworkImpl::forward(const torch::Tensor& x, const torch::Tensor& second) {
+  torch::Tensor y = x;
+  const std::size_t L = spec.layer_count();
+  for (std::size_t l = 0; l < L; ++l) {
+    if (norm[l]) y = norm[l]->forward(y);
+    if (static_cast<int>(l) == spec.second_input_layer) y = torch::cat({y, second}, 1);
+    y = activate(linear[l]->forward(y), l + 1 == L ? spec.output_activation : spec.hidden_activation);
+  }
+  return y;
 }
+
+LayerStack NetworkImpl::layers() const {
+  LayerStack s;
+  for (std::size_t l = 0; l < linear.size(); ++l)
+    s.layers.push_back({linear[l], l + 1 == linear.size() ? spec.output_activation : spec.hidden_activation});
+  s.second_input_layer = spec.second_input_layer;
+  return s;
+}
+
+ActorImpl::ActorImpl(const NetworkSpec& spec) : NetworkImpl(spec) {}
+CriticImpl::CriticImpl(const NetworkSpec& spec) : NetworkImpl(spec) {}
+
+namespace {
+
+// Parameters, then batch norm's running statistics: what the targets follow.
+std::vector<torch::Tensor> followed(const torch::nn::Module& m) {
+  std::vector<torch::Tensor> out = m.parameters();
+  for (const auto& b : m.named_buffers())
+    if (b.key().find("running_") != std::string::npos) out.push_back(b.value());
+  return out;
+}
+
+}  // namespace
 
 void soft_update(torch::nn::Module& target, const torch::nn::Module& source, double tau) {
   torch::NoGradGuard no_grad;
-  auto t = target.parameters();
-  const auto s = source.parameters();
+  auto t = followed(target);
+  const auto s = followed(source);
   TORCH_CHECK(t.size() == s.size(), "soft_update: networks differ in shape");
   for (std::size_t i = 0; i < t.size(); ++i) {
     t[i].mul_(1.0 - tau);
@@ -76,6 +119,10 @@ void hard_update(torch::nn::Module& target, const torch::nn::Module& source) {
   const auto s = source.parameters();
   TORCH_CHECK(t.size() == s.size(), "hard_update: networks differ in shape");
   for (std::size_t i = 0; i < t.size(); ++i) t[i].copy_(s[i]);
+  auto tb = target.buffers();
+  const auto sb = source.buffers();
+  TORCH_CHECK(tb.size() == sb.size(), "hard_update: networks differ in buffers");
+  for (std::size_t i = 0; i < tb.size(); ++i) tb[i].copy_(sb[i]);
 }
 
 }  // namespace ddpg

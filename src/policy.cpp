@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -21,12 +22,6 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PolicyMetadata, format_version, env_id, obser
 
 namespace {
 
-std::string float_list(const std::vector<double>& v) {
-  std::string s = "[";
-  for (std::size_t i = 0; i < v.size(); ++i) s += fmt::format("{}{:.9g}", i ? ", " : "", v[i]);
-  return s + "]";
-}
-
 // A child module like nn.Linear: weight [out, in], bias [out].
 torch::jit::Module linear_module(const torch::nn::Linear& layer, const std::shared_ptr<torch::jit::CompilationUnit>& cu) {
   torch::jit::Module m("__torch__.ddpg.Linear", cu, /*shouldMangle=*/true);
@@ -40,42 +35,71 @@ def forward(self, x):
   return m;
 }
 
-// forward(): the actor, then the same clip and scale as ActionMap. Children are
-// called as .forward(): Module::define compiles `self` as a plain class, which
-// has no __call__.
-std::string policy_source(const ActionMap& actions) {
-  std::vector<double> lo, hi, env_lo, half_range;
-  for (std::size_t i = 0; i < actions.size(); ++i) {
-    lo.push_back(actions.actor_low(i));
-    hi.push_back(actions.actor_high(i));
-    env_lo.push_back(actions.env_low()[i]);
-    half_range.push_back(0.5 * (actions.env_high()[i] - actions.env_low()[i]));
-  }
+// A child module like nn.BatchNorm1d in eval mode: the running statistics, as the trained actor acts
+// (written out: TorchScript's executor rewrites a batch_norm call into these ops anyway).
+torch::jit::Module batch_norm_module(const torch::nn::BatchNorm1d& bn, const std::shared_ptr<torch::jit::CompilationUnit>& cu) {
+  torch::jit::Module m("__torch__.ddpg.BatchNorm1d", cu, /*shouldMangle=*/true);
+  m.register_attribute("training", c10::BoolType::get(), false);
+  m.register_parameter("weight", bn->weight.detach().to(torch::kCPU).clone(), false);
+  m.register_parameter("bias", bn->bias.detach().to(torch::kCPU).clone(), false);
+  m.register_buffer("running_mean", bn->running_mean.detach().to(torch::kCPU).clone());
+  m.register_buffer("running_var", bn->running_var.detach().to(torch::kCPU).clone());
+  m.define(fmt::format(R"(
+def forward(self, x):
+    return (x - self.running_mean) / torch.sqrt(self.running_var + {:.17g}) * self.weight + self.bias
+)",
+                       bn->options.eps()));
+  return m;
+}
+
+std::string activation_call(Activation a, const std::string& x) {
+  if (a == Activation::kRelu) return "torch.relu(" + x + ")";
+  if (a == Activation::kTanh) return "torch.tanh(" + x + ")";
+  return x;
+}
+
+// forward(): the actor as its spec says, then the same clip and scale as ActionMap. Children are
+// called as .forward(): Module::define compiles `self` as a plain class, which has no __call__. The
+// bounds are tensor attributes (not buffers: state_dict() stays the report's Actor's), made once.
+std::string policy_source(const NetworkSpec& spec, const ActionMap& actions) {
   std::string s = R"(
 def forward(self, obs):
     x = obs
     one = obs.dim() == 1
     if one:
         x = obs.unsqueeze(0)
-    y = torch.relu(self.linear1.forward(x))
-    y = torch.relu(self.linear2.forward(y))
-    y = torch.tanh(self.linear3.forward(y))
+    y = x
 )";
-  if (actions.clips()) {
-    s += fmt::format("    y = torch.max(torch.min(y, torch.tensor({}, dtype=y.dtype, device=y.device)), "
-                     "torch.tensor({}, dtype=y.dtype, device=y.device))\n",
-                     float_list(hi), float_list(lo));
+  for (std::size_t l = 0; l < spec.layer_count(); ++l) {
+    if (spec.normalizes(l)) s += fmt::format("    y = self.bn{}.forward(y)\n", l + 1);
+    const Activation a = l + 1 == spec.layer_count() ? spec.output_activation : spec.hidden_activation;
+    s += fmt::format("    y = {}\n", activation_call(a, fmt::format("self.linear{}.forward(y)", l + 1)));
   }
-  if (actions.scales()) {
-    s += fmt::format("    y = (y + 1.0) * torch.tensor({}, dtype=y.dtype, device=y.device) + "
-                     "torch.tensor({}, dtype=y.dtype, device=y.device)\n",
-                     float_list(half_range), float_list(env_lo));
-  }
+  if (actions.clips()) s += "    y = torch.max(torch.min(y, self.clip_high), self.clip_low)\n";
+  // In float64 and in ActionMap::to_env's order, low + (a + 1) * 0.5 * (high - low): the env action
+  // the trained agent sends, to the bit (float32 here would round a + 1).
+  if (actions.scales()) s += "    y = self.env_low + (y.double() + 1.0) * 0.5 * self.env_range\n";
   s += R"(    if one:
         y = y.squeeze(0)
     return y
 )";
   return s;
+}
+
+void add_bounds(torch::jit::Module& policy, const ActionMap& actions) {
+  std::vector<float> lo, hi;
+  std::vector<double> env_lo, range;
+  for (std::size_t i = 0; i < actions.size(); ++i) {
+    lo.push_back(static_cast<float>(actions.actor_low(i)));
+    hi.push_back(static_cast<float>(actions.actor_high(i)));
+    env_lo.push_back(actions.env_low()[i]);
+    range.push_back(actions.env_high()[i] - actions.env_low()[i]);
+  }
+  const auto tensor = c10::TensorType::get();
+  policy.register_attribute("clip_low", tensor, torch::tensor(lo));
+  policy.register_attribute("clip_high", tensor, torch::tensor(hi));
+  policy.register_attribute("env_low", tensor, torch::tensor(env_lo, torch::kFloat64));
+  policy.register_attribute("env_range", tensor, torch::tensor(range, torch::kFloat64));
 }
 
 // FNV-1a 64 over the float32 bytes of the parameters, in order.
@@ -126,24 +150,34 @@ PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::in
   return m;
 }
 
-void export_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {
+std::string policy_bytes(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata) {
   auto cu = std::make_shared<torch::jit::CompilationUnit>();
   torch::jit::Module policy("__torch__.ddpg.Policy", cu, /*shouldMangle=*/true);
   policy.register_attribute("training", c10::BoolType::get(), false);
-  policy.register_module("linear1", linear_module(actor->linear1, cu));
-  policy.register_module("linear2", linear_module(actor->linear2, cu));
-  policy.register_module("linear3", linear_module(actor->linear3, cu));
-  policy.define(policy_source(actions));
+  const NetworkSpec& spec = actor->spec;
+  for (std::size_t l = 0; l < spec.layer_count(); ++l) {  // in the actor's own order (its checksum's)
+    policy.register_module("linear" + std::to_string(l + 1), linear_module(actor->linear[l], cu));
+    if (spec.normalizes(l)) policy.register_module("bn" + std::to_string(l + 1), batch_norm_module(actor->norm[l], cu));
+  }
+  add_bounds(policy, actions);
+  policy.define(policy_source(spec, actions));
   PolicyMetadata meta = metadata;
-  meta.parameters_fnv1a64 = parameters_checksum(actor->parameters());
+  std::vector<torch::Tensor> weights = actor->parameters();
+  for (const auto& b : actor->named_buffers())
+    if (b.key().find("running_") != std::string::npos) weights.push_back(b.value());
+  meta.parameters_fnv1a64 = parameters_checksum(weights);
   torch::jit::ExtraFilesMap extra{{"metadata.json", meta.to_json()}};
   std::ostringstream bytes;
   try {
-    policy.save(bytes, extra);  // in memory first: the file is written whole or not at all
+    policy.save(bytes, extra);
   } catch (const c10::Error& e) {
-    throw Error("cannot write policy '" + path + "': " + e.what_without_backtrace());
+    throw Error(std::string("cannot write a policy: ") + e.what_without_backtrace());
   }
-  write_file_atomically(path, bytes.str());
+  return bytes.str();
+}
+
+void export_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata, const std::string& path) {
+  write_file_atomically(path, policy_bytes(actor, actions, metadata));  // whole or not at all
 }
 
 Policy::Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device)
@@ -162,10 +196,21 @@ Policy Policy::load(const std::string& path, torch::Device device) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) throw Error("policy file '" + path + "' does not exist");
   if (std::filesystem::is_directory(path, ec)) throw Error("policy path '" + path + "' is a directory, not a file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot read policy file '" + path + "'");
+  return from_stream(in, path, device);
+}
+
+Policy Policy::of_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata) {
+  std::istringstream in(policy_bytes(actor, actions, metadata));
+  return from_stream(in, "the trained actor", torch::kCPU);
+}
+
+Policy Policy::from_stream(std::istream& in, const std::string& path, torch::Device device) {
   torch::jit::ExtraFilesMap extra{{"metadata.json", ""}};
   torch::jit::Module module;
   try {
-    module = torch::jit::load(path, device, extra);
+    module = torch::jit::load(in, device, extra);
   } catch (const c10::Error& e) {
     std::string why = e.what_without_backtrace();
     why = why.substr(0, why.find('\n'));
@@ -178,6 +223,7 @@ Policy Policy::load(const std::string& path, torch::Device device) {
   PolicyMetadata metadata = PolicyMetadata::from_json(extra["metadata.json"], path);
   std::vector<torch::Tensor> parameters;
   for (const auto& p : module.parameters(/*recurse=*/true)) parameters.push_back(p);
+  for (const auto& b : module.buffers(/*recurse=*/true)) parameters.push_back(b);  // batch norm's running statistics
   if (parameters_checksum(parameters) != metadata.parameters_fnv1a64)
     throw Error("'" + path + "' is corrupt: its weights do not match the checksum in its metadata");
   return Policy(path, std::move(module), std::move(metadata), device);
@@ -192,13 +238,18 @@ std::vector<double> Policy::act(const std::vector<float>& observation) {
   if (static_cast<std::int64_t>(observation.size()) != metadata_.observation_size)
     throw Error(fmt::format("observation has {} values, the policy ({}) takes {}", observation.size(),
                             metadata_.env_id, metadata_.observation_size));
-  for (std::size_t i = 0; i < observation.size(); ++i)
+  std::vector<double> action(static_cast<std::size_t>(metadata_.action_size));
+  act(observation.data(), action.data());
+  return action;
+}
+
+void Policy::act(const float* observation, double* action) {
+  for (std::int64_t i = 0; i < metadata_.observation_size; ++i)
     if (!std::isfinite(observation[i]))
       throw Error(fmt::format("observation[{}] is {}, not a finite number", i, observation[i]));
-  const auto obs = torch::from_blob(const_cast<float*>(observation.data()),
-                                    {static_cast<std::int64_t>(observation.size())}, torch::kFloat32);
+  const auto obs = torch::from_blob(const_cast<float*>(observation), {metadata_.observation_size}, torch::kFloat32);
   const auto y = forward(obs).to(torch::kCPU, torch::kFloat64).contiguous();
-  return std::vector<double>(y.data_ptr<double>(), y.data_ptr<double>() + y.numel());
+  std::copy_n(y.data_ptr<double>(), y.numel(), action);
 }
 
 }  // namespace ddpg

@@ -112,6 +112,32 @@ class OneAgent final : public Agents {
   int batch_size_;
 };
 
+// A group that BatchedDDPG does not compute (batch norm): each run its own DDPG, updated in turn.
+class SeparateAgents final : public Agents {
+ public:
+  SeparateAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device) {
+    for (const auto& c : configs) {
+      torch::manual_seed(derive_seed(c.seed, kTorchInit));  // each run's own initial weights
+      agents_.push_back(std::make_unique<OneAgent>(c, obs, act, device));
+    }
+  }
+  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
+    for (std::size_t i = 0; i < who.size(); ++i) of(who[i]).act({who[i]}, {s[i]}, {mu[i]});
+  }
+  ReplayBuffer& replay(int k) override { return of(k).replay(k); }
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
+    for (std::size_t i = 0; i < who.size(); ++i) of(who[i]).update({who[i]}, {sampling[i]}, {actor[i]});
+  }
+  UpdateStats take_update_stats(int k) override { return of(k).take_update_stats(k); }
+  DDPG& test_agent(int k) override { return of(k).test_agent(k); }
+  CheckpointPart agent_part(int k) override { return of(k).agent_part(k); }
+  const DDPG& final_agent(int k) override { return of(k).final_agent(k); }
+
+ private:
+  OneAgent& of(int k) { return *agents_[static_cast<std::size_t>(k)]; }
+  std::vector<std::unique_ptr<OneAgent>> agents_;
+};
+
 // A group: one BatchedDDPG for all runs, each run's replay memory in host
 // memory, and a CPU agent through which one run's agent is tested, saved and loaded.
 class BatchedAgents final : public Agents {
@@ -366,13 +392,12 @@ class Run {
   }
 
   void evaluate(int after_episode, DDPG& agent, const TrainObserver& observer) {
-    // mu(s) without noise, on the separate test env, from the same starts every time, with the
-    // exported policy's arithmetic (act_as_policy).
-    const ActionFn policy = [&](const float* s, double* env_action) {
-      agent.act_as_policy(s, mu_.data());
-      actions_.exploit(mu_.data(), a_.data());
-      actions_.to_env(a_.data(), env_action);
-    };
+    // mu(s) without noise, on the separate test env, from the same starts every time, through the
+    // TorchScript policy that actor.pt would hold (the same ops, and the same graph executor's
+    // rewrites of them, as `ddpg eval`), its clip and scaling included.
+    Policy exported = Policy::of_actor(agent.actor, actions_,
+                                       policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, 0.0));
+    const ActionFn policy = [&](const float* s, double* env_action) { exported.act(s, env_action); };
     p_.final_returns.clear();
     for (int i = 0; i < config_.test_episodes; ++i) {
       RolloutOptions watch;
@@ -535,6 +560,12 @@ std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool bat
     torch::manual_seed(derive_seed(configs.front().seed, kTorchInit));  // the networks' initial weights
     return std::make_unique<OneAgent>(configs.front(), obs, act, device);
   }
+  if (const std::string why = BatchedDDPG::unsupported(configs.front()); !why.empty()) {
+    if (observer.on_warning && configs.size() > 1)
+      observer.on_warning(0, "BatchedDDPG does not train this group: " + why +
+                                 "; each run trains with DDPG's reference update, one after another");
+    return std::make_unique<SeparateAgents>(configs, obs, act, device);
+  }
   return std::make_unique<BatchedAgents>(configs, obs, act, device, observer);  // each agent from its own seed's stream
 }
 
@@ -544,7 +575,9 @@ void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch
 }
 
 // A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
-bool single_run_batched(const Config& c, const torch::Device& device) { return device.is_cuda() && c.engine == "auto"; }
+bool single_run_batched(const Config& c, const torch::Device& device) {
+  return device.is_cuda() && c.engine == "auto" && BatchedDDPG::unsupported(c).empty();
+}
 
 TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {
   const torch::Device device = resolve_device(config.device);
@@ -616,8 +649,9 @@ void check_group_fits(const Config& c, std::int64_t runs, std::int64_t replay_tr
 
 std::string group_key(const Config& c) {
   std::string key;
-  for (const char* k : {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "gamma", "tau", "batch_size",
-                        "actor_lr", "critic_lr", "critic_weight_decay", "mask_terminals", "device", "engine"})
+  for (const char* k : {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "batch_norm",
+                        "target_batch_norm", "gamma", "tau", "batch_size", "actor_lr", "critic_lr",
+                        "critic_weight_decay", "mask_terminals", "policy_frequency", "device", "engine", "cuda_graphs"})
     key += std::string(k) + "=" + value_text(c, k) + "\n";
   return key;
 }

@@ -10,6 +10,24 @@
 
 namespace ddpg::test {
 
+// The networks a config of these sizes builds (actor_spec, critic_spec).
+inline Actor make_actor(std::int64_t obs, std::int64_t act, std::vector<std::int64_t> hidden = {256, 64},
+                        bool batch_norm = false) {
+  Config c;
+  c.actor_hidden = std::move(hidden);
+  c.batch_norm = batch_norm;
+  return Actor(actor_spec(c, obs, act));
+}
+inline Critic make_critic(std::int64_t obs, std::int64_t act, std::vector<std::int64_t> hidden = {256, 64},
+                          int action_layer = 1, double final_layer_init = 0.0, bool batch_norm = false) {
+  Config c;
+  c.critic_hidden = std::move(hidden);
+  c.critic_action_layer = action_layer;
+  c.final_layer_init = final_layer_init;
+  c.batch_norm = batch_norm;
+  return Critic(critic_spec(c, obs, act));
+}
+
 // A network's parameters as one float64 vector on the CPU.
 inline torch::Tensor flat(const torch::nn::Module& m) {
   std::vector<torch::Tensor> parts;

@@ -69,6 +69,7 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
   for (const bool paper : {false, true}) {
     SCOPED_TRACE(paper ? "paper preset" : "report preset");
     Config c = paper ? paper_preset() : Config{};
+    c.batch_norm = false;  // BatchedDDPG declines it (BatchedDDPG.DeclinesBatchNorm)
     c.engine = "reference";
     c.seed = 4;
     c.batch_size = 64;
@@ -160,6 +161,13 @@ TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {
   EXPECT_EQ(back->update_sums().critic_loss.item<float>(), out->update_sums().critic_loss.item<float>());
 }
 
+
+TEST(BatchedDDPG, DeclinesBatchNormNamingWhy) {
+  Config c = paper_preset();
+  EXPECT_EQ(BatchedDDPG::unsupported(c), "it does not compute batch normalization (batch_norm = true)");
+  c.batch_norm = false;
+  EXPECT_EQ(BatchedDDPG::unsupported(c), "");
+}
 
 // ---- the capture and its fallback, with a stand-in for CUDA's graph API -----------------------
 

@@ -48,6 +48,37 @@ TEST(Config, PaperPreset) {
   EXPECT_EQ(c.batch_size, 64);
   EXPECT_EQ(c.buffer_size, 1000000);
   EXPECT_EQ(c.final_layer_init, 3e-3);
+  EXPECT_TRUE(c.batch_norm);
+  EXPECT_EQ(c.target_batch_norm, "running");
+}
+
+TEST(Config, CleanRLPreset) {
+  // CleanRL's ddpg_continuous_action.py (vwxyzjn/cleanrl at fe8d8a03), Args and the loop.
+  const Config c = preset("cleanrl");
+  EXPECT_EQ(c.total_timesteps, 1000000);
+  EXPECT_EQ(c.warmup_steps, 25000);
+  EXPECT_EQ(c.warmup_episodes, 0);
+  EXPECT_EQ(c.actor_hidden, (std::vector<std::int64_t>{256, 256}));
+  EXPECT_EQ(c.critic_hidden, (std::vector<std::int64_t>{256, 256}));
+  EXPECT_EQ(c.critic_action_layer, 1);
+  EXPECT_EQ(c.actor_lr, 3e-4);
+  EXPECT_EQ(c.critic_lr, 3e-4);
+  EXPECT_EQ(c.batch_size, 256);
+  EXPECT_EQ(c.buffer_size, 1000000);
+  EXPECT_EQ(c.gamma, 0.99);
+  EXPECT_EQ(c.tau, 0.005);
+  EXPECT_EQ(c.noise, "gauss");
+  EXPECT_EQ(c.gauss_sigma, 0.1);
+  EXPECT_EQ(c.eps_start, 1.0);
+  EXPECT_EQ(c.eps_decay, 1.0);
+  EXPECT_EQ(c.policy_frequency, 2);
+  EXPECT_TRUE(c.mask_terminals && c.scale_actions && c.clip_actions && c.replay_with_replacement);
+  EXPECT_FALSE(c.batch_norm);
+  EXPECT_EQ(error_of([&] { validate(c, "cleanrl"); }), "");
+  Config both = c;
+  both.warmup_episodes = 2;
+  EXPECT_NE(error_of([&] { validate(both, "x"); }).find("'warmup_steps' and warmup_episodes cannot both be > 0"),
+            std::string::npos);
 }
 
 TEST(Config, TomlRoundTripsEveryKey) {

@@ -139,8 +139,8 @@ TEST_F(CpuEngine, OneLayerBackwardWithinTheRoundingBudget) {
 // the propagated forward budget, and gradients as accurate as autograd's own.
 TEST_F(CpuEngine, NetworksMatchTheirForwardAndAutograd) {
   const std::int64_t rows = 64, obs = 3, act = 2;
-  Actor actor(obs, act, std::vector<std::int64_t>{256, 64});
-  Critic critic1(obs, act, std::vector<std::int64_t>{256, 64}, 1), critic2(obs, act, std::vector<std::int64_t>{400, 300}, 2, 3e-3);
+  Actor actor = test::make_actor(obs, act, {256, 64});
+  Critic critic1 = test::make_critic(obs, act, {256, 64}, 1), critic2 = test::make_critic(obs, act, {400, 300}, 2, 3e-3);
   const auto s = torch::randn({rows, obs}), a = torch::rand({rows, act}) * 2 - 1;
 
   // The actor: forward budget layer by layer, on the reference's activations.
@@ -203,7 +203,7 @@ TEST_F(CpuEngine, NetworksMatchTheirForwardAndAutograd) {
   };
   check_gradients(*actor, actor->layers(), 0, [&](const torch::Tensor& x, const torch::Tensor&) { return actor->forward(x); }, {});
   for (Critic* c : {&critic1, &critic2}) {
-    SCOPED_TRACE(testing::Message() << "critic, action at layer " << (*c)->action_layer);
+    SCOPED_TRACE(testing::Message() << "critic, action at layer " << (*c)->spec.second_input_layer + 1);
     check_gradients(**c, (*c)->layers(), act, [&](const torch::Tensor& x, const torch::Tensor& u) { return (*c)->forward(x, u); }, a);
   }
 }
@@ -322,10 +322,24 @@ TEST_F(CpuEngine, WholeAgentReportPresetTrainsLikeTheReference) {
 }
 
 TEST_F(CpuEngine, WholeAgentPaperPresetTrainsLikeTheReference) {
-  // Action at the critic's second layer, masking, weight decay, 400-300 nets, two actions, batch 100.
+  // Action at the critic's second layer, masking, weight decay, 400-300 nets, two actions, batch 100
+  // (without batch normalization, which the engine declines: CpuEngine.DeclinesBatchNorm).
   Config c = paper_preset();
+  c.batch_norm = false;
   c.batch_size = 100;
   expect_same_training(train_side_by_side(c, 3, 2, kUpdates));
+}
+
+// The paper's batch normalization and the delayed actor (policy_frequency): the engine declines the
+// first, naming why, and the reference trains it; it computes the second, as the reference does.
+TEST_F(CpuEngine, DeclinesBatchNormAndComputesTheDelayedActor) {
+  Config bn = paper_preset();
+  DDPG with_bn(bn, 3, 1, torch::kCPU);
+  EXPECT_FALSE(with_bn.uses_cpu_engine());
+  EXPECT_EQ(with_bn.engine_reason(), "it does not compute batch normalization (batch_norm = true)");
+  Config delayed;
+  delayed.policy_frequency = 2;
+  expect_same_training(train_side_by_side(delayed, 3, 1, kUpdates));
 }
 
 // The whole-agent budget sees real differences: a learning rate or tau 1% off fails it.

@@ -2,6 +2,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/ddpg.h"
+#include "agents.h"
 
 namespace ddpg {
 namespace {
@@ -72,8 +73,8 @@ TEST(DDPG, UpdateFollowsTheReferenceOrder) {
   torch::manual_seed(3);
   DDPG agent(c, 3, 1, torch::kCPU);
   torch::manual_seed(3);
-  Actor actor(3, 1, c.actor_hidden), actor_t(3, 1, c.actor_hidden);
-  Critic critic(3, 1, c.critic_hidden), critic_t(3, 1, c.critic_hidden);
+  Actor actor = test::make_actor(3, 1, c.actor_hidden), actor_t = test::make_actor(3, 1, c.actor_hidden);
+  Critic critic = test::make_critic(3, 1, c.critic_hidden), critic_t = test::make_critic(3, 1, c.critic_hidden);
   hard_update(*actor_t, *actor);
   hard_update(*critic_t, *critic);
   torch::optim::Adam actor_opt(actor->parameters(), torch::optim::AdamOptions(c.actor_lr));

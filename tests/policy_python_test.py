@@ -61,6 +61,21 @@ class PythonInterop(unittest.TestCase):
             self.assertLessEqual((actor(self.obs) - self.expected).abs().max().item(), 1e-6)
         self.assertFalse(m.training)
 
+    def test_a_batch_norm_actor_acts_in_python_as_in_cpp(self):
+        # The paper's batch normalization travels in the file (running statistics, eval mode): Python's
+        # torch.jit.load gives C++ LibTorch's numbers bit for bit, and the trained actor's in eval mode up
+        # to rounding; clipping and scaling to [-2, 2] included (float64 out, as the agent sends it).
+        data = np.loadtxt(os.path.join(self.dir, "expected_bn.csv"), delimiter=",", dtype=np.float64)
+        obs = torch.from_numpy(data[:, :3].astype(np.float32))
+        m = torch.jit.load(os.path.join(self.dir, "actor_bn.pt"))
+        self.assertEqual([n for n, _ in m.named_children()], ["linear1", "bn1", "linear2", "bn2", "linear3", "bn3"])
+        with torch.no_grad():
+            out = m(obs)
+        self.assertEqual(out.dtype, torch.float64)
+        self.assertTrue(np.array_equal(out[:, 0].numpy(), data[:, 3]))
+        live_scaled = np.clip(data[:, 4], -1, 1) * 2.0
+        self.assertLessEqual(float(np.max(np.abs(out[:, 0].numpy() - live_scaled))), 1e-5)
+
     def test_metadata(self):
         _, meta = self.load()
         self.assertEqual(meta["format_version"], 1)

@@ -9,6 +9,7 @@
 #include "ddpg/build_info.h"
 #include "ddpg/errors.h"
 #include "ddpg/policy.h"
+#include "agents.h"
 #include "test_util.h"
 
 namespace ddpg {
@@ -43,7 +44,7 @@ std::string error_of(const std::function<void()>& f) { return test::error_of<Err
 
 TEST(Policy, ExportedMatchesLiveActorOn1000Observations) {
   torch::manual_seed(10);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   for (const bool scale : {false, true}) {
     Policy policy = Policy::load(exported(scale ? "scaled" : "plain", actor, scale, scale));
     const auto obs = torch::randn({1000, 3}) * 3;
@@ -59,9 +60,34 @@ TEST(Policy, ExportedMatchesLiveActorOn1000Observations) {
   }
 }
 
+// With batch normalization the file holds the running statistics and normalizes with them, as the
+// trained actor does in eval mode (up to rounding: TorchScript's executor rewrites some ops). What the
+// trainer's test episodes act through, Policy::of_actor, is the file's module bit for bit.
+TEST(Policy, AnExportedBatchNormActorActsAsTheTrainedOneInEvalMode) {
+  torch::manual_seed(12);
+  Actor actor = test::make_actor(3, 1, {16, 8}, /*batch_norm=*/true);
+  actor->train();
+  for (int i = 0; i < 5; ++i) actor->forward(torch::randn({32, 3}) * 2 + 1);  // running statistics away from 0, 1
+  Policy policy = Policy::load(exported("bn", actor, false, false));
+  Policy in_memory = Policy::of_actor(actor, ActionMap(Box{{-2.0}, {2.0}}, false, false), pendulum_metadata(false, false));
+  const auto obs = torch::randn({200, 3}) * 2;
+  torch::NoGradGuard ng;
+  actor->eval();
+  for (int call = 0; call < 4; ++call) {  // the executor's first (profiling) calls and the optimized ones
+    const auto from_file = policy.forward(obs);
+    EXPECT_TRUE(torch::equal(from_file, in_memory.forward(obs))) << "call " << call;
+    EXPECT_TRUE(torch::allclose(from_file, actor->forward(obs), 1e-6, 1e-6)) << "call " << call;
+  }
+  actor->train();
+  EXPECT_FALSE(torch::allclose(policy.forward(obs), actor->forward(obs), 1e-3, 1e-3));  // train mode: each batch's statistics
+  std::vector<std::string> children;
+  for (const auto& c : policy.module().named_children()) children.push_back(c.name);
+  EXPECT_EQ(children, (std::vector<std::string>{"linear1", "bn1", "linear2", "bn2", "linear3", "bn3"}));
+}
+
 TEST(Policy, MetadataTravelsInsideTheFile) {
   torch::manual_seed(11);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   Policy policy = Policy::load(exported("meta", actor, false, false));
   const PolicyMetadata& m = policy.metadata();
   EXPECT_EQ(m.format_version, PolicyMetadata::kFormatVersion);
@@ -76,7 +102,7 @@ TEST(Policy, MetadataTravelsInsideTheFile) {
 
 TEST(Policy, StateDictKeysAreTheReportActors) {
   torch::manual_seed(12);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   Policy policy = Policy::load(exported("keys", actor, false, false));
   std::vector<std::string> keys;
   for (const auto& p : policy.module().named_parameters(/*recurse=*/true)) keys.push_back(p.name);
@@ -94,7 +120,7 @@ TEST(Policy, BadFilesGiveClearErrors) {
   EXPECT_NE(error_of([&] { Policy::load(dir + "/text.pt"); }).find("not a readable TorchScript policy"), std::string::npos);
 
   torch::manual_seed(13);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   const std::string good = exported("truncate", actor, false, false);
   const auto size = std::filesystem::file_size(good);
   std::filesystem::copy_file(good, dir + "/truncated.pt");
@@ -111,7 +137,7 @@ TEST(Policy, BadFilesGiveClearErrors) {
 
 TEST(Policy, RejectsWrongSizedAndNonFiniteObservations) {
   torch::manual_seed(14);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   Policy policy = Policy::load(exported("nan", actor, false, false));
   EXPECT_NE(error_of([&] { policy.act({1.0f, 2.0f}); }).find("observation has 2 values"), std::string::npos);
   EXPECT_NE(error_of([&] { policy.act({1.0f, std::nanf(""), 0.0f}); }).find("observation[1] is nan"), std::string::npos);
@@ -124,7 +150,7 @@ TEST(PolicyFixture, WriteForPython) {
   const char* dir = std::getenv("DDPG_FIXTURE_DIR");
   if (!dir) GTEST_SKIP() << "DDPG_FIXTURE_DIR not set";
   torch::manual_seed(15);
-  Actor actor(3, 1);
+  Actor actor = test::make_actor(3, 1);
   export_actor(actor, ActionMap(Box{{-2.0}, {2.0}}, false, false), pendulum_metadata(false, false),
                std::string(dir) + "/actor.pt");
   const auto obs = torch::randn({1000, 3}) * 3;
@@ -135,6 +161,22 @@ TEST(PolicyFixture, WriteForPython) {
   for (int i = 0; i < 1000; ++i)
     f << obs[i][0].item<float>() << "," << obs[i][1].item<float>() << "," << obs[i][2].item<float>() << ","
       << out[i][0].item<float>() << "\n";
+
+  // A batch-norm actor (the paper's), its running statistics moved, and what C++ LibTorch's own
+  // run of the file gives, for Python's run of the same file to match bit for bit.
+  Actor bn = test::make_actor(3, 1, {32, 16}, /*batch_norm=*/true);
+  bn->train();
+  for (int i = 0; i < 5; ++i) bn->forward(torch::randn({64, 3}) * 2 + 0.5);
+  const std::string bn_path = std::string(dir) + "/actor_bn.pt";
+  export_actor(bn, ActionMap(Box{{-2.0}, {2.0}}, true, true), pendulum_metadata(true, true), bn_path);
+  const auto bn_out = Policy::load(bn_path).forward(obs);
+  bn->eval();
+  const auto live = bn->forward(obs);
+  std::ofstream g(std::string(dir) + "/expected_bn.csv");
+  g.precision(17);
+  for (int i = 0; i < 1000; ++i)
+    g << obs[i][0].item<float>() << "," << obs[i][1].item<float>() << "," << obs[i][2].item<float>() << ","
+      << bn_out[i][0].item<double>() << "," << live[i][0].item<float>() << "\n";
 }
 
 }  // namespace

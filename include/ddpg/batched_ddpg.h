@@ -83,6 +83,10 @@ class BatchedDDPG {
 
   std::int64_t batch_row_size() const { return 2 * obs_ + act_ + 2; }
 
+  // Why BatchedDDPG cannot train agents of this config ("" when it can): it computes dense layers,
+  // not batch normalization. The trainer then trains each run with DDPG's reference update.
+  static std::string unsupported(const Config& config);
+
   // An estimate of the bytes that `agents` agents of this config hold on their device while they
   // train: parameters, gradients, Adam's moments, the targets, the per-element agent indices, the
   // minibatches, and the update's intermediate tensors (which a CUDA graph keeps). It errs high.

@@ -38,6 +38,8 @@ struct Config {
   std::vector<std::int64_t> critic_hidden = {256, 64};
   int critic_action_layer = 1;
   double final_layer_init = 0.0;
+  bool batch_norm = false;                    // the paper's batch normalization (networks.h)
+  std::string target_batch_norm = "running";  // the targets normalize with: running (statistics) or batch
 
   // DDPG update
   double gamma = 0.95;

@@ -51,12 +51,9 @@ class DDPG {
   DDPG(const DDPG&) = delete;
   DDPG& operator=(const DDPG&) = delete;
 
-  // mu(s) for one observation, noise-free, in the actor's output units (the CPU engine where it runs).
+  // mu(s) for one observation, noise-free, in the actor's output units (the CPU engine where it
+  // runs; else the actor module, normalizing with its running statistics).
   void act(const float* observation, float* action);
-  // The same through the actor module's forward (LibTorch's ops): the arithmetic of the exported
-  // policy (actor.pt), so that `ddpg eval` repeats a run's test episodes bit for bit. act() may
-  // round differently, and the MuJoCo tasks are chaotic enough to turn that into other returns.
-  void act_as_policy(const float* observation, float* action);
 
   // One update on a minibatch, in the reference's order: critic step, actor
   // step against the just-updated critic, soft update of both targets. With

@@ -8,6 +8,7 @@
 // Children linear1..3 hold weight and bias, so state_dict() loads straight
 // into the report's Python Actor class. metadata.json travels inside.
 #include <cstdint>
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -46,7 +47,8 @@ struct EnvSpec;
 PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::int64_t training_steps,
                                int training_episodes, double final_test_return);
 
-// Writes the actor as TorchScript, with metadata.json as an extra file.
+// The actor as TorchScript, with metadata.json as an extra file: the bytes, and the file.
+std::string policy_bytes(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata);
 void export_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata,
                   const std::string& path);
 
@@ -55,10 +57,14 @@ class Policy {
   // Throws ddpg::Error naming the problem: missing file, not a TorchScript
   // archive, truncated or corrupt, no metadata.
   static Policy load(const std::string& path, torch::Device device = torch::kCPU);
+  // What export_actor() would write for this actor, loaded back from memory: the trainer's test
+  // episodes act through it, so that `ddpg eval` of actor.pt repeats them bit for bit.
+  static Policy of_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata);
 
   // The action for one observation, in env units. Throws ddpg::Error on a
   // wrong size or a non-finite value.
   std::vector<double> act(const std::vector<float>& observation);
+  void act(const float* observation, double* action);  // observation_size values in, action_size out
   // Batched: [batch, obs] or [obs] float32.
   torch::Tensor forward(const torch::Tensor& observations);
 
@@ -70,6 +76,7 @@ class Policy {
 
  private:
   Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device);
+  static Policy from_stream(std::istream& in, const std::string& path, torch::Device device);
   std::string path_;
   torch::jit::Module module_;
   PolicyMetadata metadata_;
