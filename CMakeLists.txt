@@ -185,6 +185,20 @@ if(DDPG_WITH_RENDER)
   endif()
 endif()
 message(STATUS "ddpg: rendering (ddpg render): ${DDPG_HAVE_RENDER}")
+# The MuJoCo tasks drawn by MuJoCo's renderer on Mesa's off-screen software OpenGL (libosmesa6-dev).
+set(DDPG_HAVE_MUJOCO_RENDER OFF)
+if(DDPG_HAVE_RENDER AND DDPG_HAVE_MUJOCO)
+  find_path(DDPG_OSMESA_INCLUDE GL/osmesa.h)
+  find_library(DDPG_OSMESA_LIBRARY OSMesa)
+  if(DDPG_OSMESA_INCLUDE AND DDPG_OSMESA_LIBRARY)
+    set(DDPG_HAVE_MUJOCO_RENDER ON)
+    target_sources(ddpg_core PRIVATE src/mujoco_render.cpp)
+    target_include_directories(ddpg_core PRIVATE ${DDPG_OSMESA_INCLUDE})
+    target_link_libraries(ddpg_core PRIVATE mujoco::mujoco ${DDPG_OSMESA_LIBRARY})
+    target_compile_definitions(ddpg_core PRIVATE DDPG_HAVE_MUJOCO_RENDER=1)
+  endif()
+endif()
+message(STATUS "ddpg: drawing the MuJoCo tasks (MuJoCo's renderer on OSMesa): ${DDPG_HAVE_MUJOCO_RENDER}")
 
 # ---- install + package config: find_package(ddpg) then ddpg::ddpg ------------
 install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets

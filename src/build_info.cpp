@@ -16,6 +16,10 @@
 #include <torch/version.h>
 
 #include "ddpg/cpu_engine.h"
+#include "ddpg/envs/registry.h"
+#ifdef DDPG_HAVE_MUJOCO
+#include "ddpg/envs/mujoco_env.h"
+#endif
 #ifdef DDPG_HAVE_CUDA
 #include <c10/cuda/CUDACachingAllocator.h>
 #include <c10/cuda/CUDAFunctions.h>
@@ -102,6 +106,22 @@ std::string describe_build() {
        "run's reference update eagerly\n";
 #else
   s += "update on CUDA: none, this LibTorch has no CUDA\n";
+#endif
+  std::string ids;
+  for (const auto& id : registered_env_ids()) ids += (ids.empty() ? "" : ", ") + id;
+  s += "environments: " + ids +
+#ifdef DDPG_HAVE_MUJOCO
+       " (the -v4 tasks on MuJoCo " + mujoco_version() + ")" +
+#else
+       " (no MuJoCo tasks: built without libmujoco-dev)" +
+#endif
+       "\n";
+#if defined(DDPG_HAVE_MUJOCO_RENDER)
+  s += "ddpg render: every environment (the MuJoCo tasks by MuJoCo's renderer on OSMesa)\n";
+#elif defined(DDPG_HAVE_RENDER)
+  s += "ddpg render: Pendulum and MountainCarContinuous (the MuJoCo tasks need libosmesa6-dev)\n";
+#else
+  s += "ddpg render: none (built without Cairo)\n";
 #endif
   return s;
 }

@@ -18,6 +18,7 @@
 #include "ddpg/envs/pendulum.h"
 #include "ddpg/errors.h"
 #include "ddpg/run_files.h"
+#include "mujoco_render.h"
 
 namespace ddpg {
 namespace fs = std::filesystem;
@@ -286,16 +287,43 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 
 }  // namespace
 
+// A MuJoCo task's frame from MuJoCo's renderer, painted into the Cairo surface; false for another env.
+bool draw_mujoco_into(cairo_t* cr, cairo_surface_t* surface, const Env& env, int width, int height) {
+#ifdef DDPG_HAVE_MUJOCO_RENDER
+  std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * height * 3);
+  if (!draw_mujoco(env, width, height, rgb.data())) return false;
+  cairo_surface_flush(surface);
+  unsigned char* data = cairo_image_surface_get_data(surface);
+  const int stride = cairo_image_surface_get_stride(surface);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const std::uint8_t* p = &rgb[(static_cast<std::size_t>(y) * width + x) * 3];
+      reinterpret_cast<std::uint32_t*>(data + y * stride)[x] = 0xff000000u | p[0] << 16 | p[1] << 8 | p[2];
+    }
+  cairo_surface_mark_dirty(surface);
+  (void)cr;
+  return true;
+#else
+  (void)cr, (void)surface, (void)width, (void)height;
+  if (env.spec().id.find("-v4") != std::string::npos)
+    throw Error("this ddpg draws the MuJoCo tasks only when built with OSMesa (libosmesa6-dev): " + env.spec().id);
+  return false;
+#endif
+}
+
 Image draw_env(const Env& env, const std::vector<double>& action, const std::string& overlay, int width, int height) {
   cairo_surface_t* surface = cairo_image_surface_create(CAIRO_FORMAT_RGB24, width, height);
   cairo_t* cr = cairo_create(surface);
   cairo_set_source_rgb(cr, 1, 1, 1);
   cairo_paint(cr);
+  bool dark_background = false;
   try {
     if (const auto* p = dynamic_cast<const Pendulum*>(&env)) {
       draw_pendulum(cr, *p, action.empty() ? 0.0 : std::clamp(action[0], -2.0, 2.0), width, height);
     } else if (const auto* m = dynamic_cast<const MountainCarContinuous*>(&env)) {
       draw_mountain_car(cr, *m, width, height);
+    } else if (draw_mujoco_into(cr, cairo_get_target(cr), env, width, height)) {
+      dark_background = true;
     } else {
       throw Error("no renderer for " + env.spec().id);
     }
@@ -305,7 +333,8 @@ Image draw_env(const Env& env, const std::vector<double>& action, const std::str
     throw;
   }
   if (!overlay.empty()) {
-    cairo_set_source_rgb(cr, 0, 0, 0);
+    if (dark_background) cairo_set_source_rgb(cr, 1, 1, 1);  // MuJoCo's sky is dark
+    else cairo_set_source_rgb(cr, 0, 0, 0);
     cairo_select_font_face(cr, "DejaVu Sans", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
     cairo_set_font_size(cr, std::max(9.0, width / 36.0));
     cairo_move_to(cr, 6, 6 + std::max(9.0, width / 36.0));

@@ -1,5 +1,6 @@
 """`ddpg render` output, decoded with Debian's python3-pil: size, frame count,
-motion between frames, the rod where a known state puts it, clear errors."""
+motion between frames, the rod where a known state puts it, the MuJoCo tasks
+through MuJoCo's renderer, clear errors."""
 import os
 import unittest
 
@@ -53,6 +54,38 @@ class Render(unittest.TestCase):
         im = Image.open(out)
         self.assertEqual(im.size, (100, 80))
         self.assertGreaterEqual(im.n_frames, 2)
+
+    def test_mujoco_tasks_through_mujocos_renderer(self):
+        if "the MuJoCo tasks by MuJoCo's renderer" not in harness.ddpg("--version", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo or OSMesa")
+        out = harness.tmp("cheetah")
+        self.render("--random", "--env", "HalfCheetah-v4", "--seed", "0", "--every", "250", "--width", "160",
+                    "--height", "120", "--out", out)
+        names = sorted(os.listdir(out))
+        self.assertEqual(len(names), 5)  # the start and steps 250, 500, 750, 1000
+        frames = [Image.open(os.path.join(out, n)).convert("RGB") for n in names]
+        for frame in frames:
+            self.assertEqual(frame.size, (160, 120))
+            # The cheetah's brown body ("self" material, rgba .7 .5 .3), kept near the middle by the track camera.
+            body = [(x, y) for y in range(120) for x in range(160)
+                    for r, g, b in [frame.getpixel((x, y))] if r > g > b and r - b > 40]
+            self.assertGreater(len(body), 100, "no cheetah in the frame")
+            self.assertLess(abs(sum(x for x, _ in body) / len(body) - 80), 30, "the camera does not follow the body")
+        for a, b in zip(frames, frames[1:]):
+            self.assertIsNotNone(ImageChops.difference(a, b).getbbox(), "the cheetah did not move")
+        again = harness.tmp("cheetah_again")
+        self.render("--random", "--env", "HalfCheetah-v4", "--seed", "0", "--every", "250", "--width", "160",
+                    "--height", "120", "--out", again)
+        for n in names:  # same seed, same frames
+            with open(os.path.join(out, n), "rb") as f, open(os.path.join(again, n), "rb") as g:
+                self.assertEqual(f.read(), g.read(), n)
+        for env in ("Hopper-v4", "Walker2d-v4", "InvertedPendulum-v4", "Reacher-v4"):
+            with self.subTest(env=env):
+                gif = os.path.join(harness.ARGS.tmp, env + ".gif")
+                self.render("--random", "--env", env, "--every", "20", "--width", "64", "--height", "48", "--out", gif)
+                im = Image.open(gif)
+                self.assertEqual(im.size, (64, 48))
+                self.assertGreater(len(set(im.convert("RGB").getdata())), 20, "a blank frame")
 
     def test_policy_rollout_and_train_render_every(self):
         run = harness.tmp("run")

@@ -36,6 +36,8 @@ std::shared_ptr<const mjModel> load_model(const std::string& path) {
 
 }  // namespace
 
+std::string mujoco_version() { return mj_versionString(); }
+
 std::string mujoco_assets_dir() {
   std::vector<std::string> tried;
   if (const char* env = std::getenv("DDPG_MUJOCO_ASSETS"); env && *env) return env;

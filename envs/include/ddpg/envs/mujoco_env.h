@@ -30,6 +30,9 @@ namespace ddpg {
 // share/ddpg/mujoco, else the source tree's. Throws std::runtime_error naming where it looked.
 std::string mujoco_assets_dir();
 
+// The MuJoCo library loaded at run time (mj_versionString), e.g. "2.2.2".
+std::string mujoco_version();
+
 class MujocoEnv : public Env {
  public:
   ~MujocoEnv() override;
