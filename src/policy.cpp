@@ -196,21 +196,25 @@ Policy Policy::load(const std::string& path, torch::Device device) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) throw Error("policy file '" + path + "' does not exist");
   if (std::filesystem::is_directory(path, ec)) throw Error("policy path '" + path + "' is a directory, not a file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("cannot read policy file '" + path + "'");
-  return from_stream(in, path, device);
+  if (!std::ifstream(path, std::ios::binary)) throw Error("cannot read policy file '" + path + "'");
+  // By name, not through an istream: LibTorch 1.13's stream reader leaks its zip reader when the
+  // archive is bad (LeakSanitizer, scripts/sanitize.sh), and bad files are what load() must refuse.
+  return from_source([&](torch::jit::ExtraFilesMap& extra) { return torch::jit::load(path, device, extra); }, path,
+                     device);
 }
 
 Policy Policy::of_actor(const Actor& actor, const ActionMap& actions, const PolicyMetadata& metadata) {
   std::istringstream in(policy_bytes(actor, actions, metadata));
-  return from_stream(in, "the trained actor", torch::kCPU);
+  return from_source([&](torch::jit::ExtraFilesMap& extra) { return torch::jit::load(in, torch::kCPU, extra); },
+                     "the trained actor", torch::kCPU);
 }
 
-Policy Policy::from_stream(std::istream& in, const std::string& path, torch::Device device) {
+Policy Policy::from_source(const std::function<torch::jit::Module(torch::jit::ExtraFilesMap&)>& load,
+                           const std::string& path, torch::Device device) {
   torch::jit::ExtraFilesMap extra{{"metadata.json", ""}};
   torch::jit::Module module;
   try {
-    module = torch::jit::load(in, device, extra);
+    module = load(extra);
   } catch (const c10::Error& e) {
     std::string why = e.what_without_backtrace();
     why = why.substr(0, why.find('\n'));

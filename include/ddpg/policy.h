@@ -8,7 +8,7 @@
 // Children linear1..3 hold weight and bias, so state_dict() loads straight
 // into the report's Python Actor class. metadata.json travels inside.
 #include <cstdint>
-#include <istream>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -76,7 +76,9 @@ class Policy {
 
  private:
   Policy(std::string path, torch::jit::Module module, PolicyMetadata metadata, torch::Device device);
-  static Policy from_stream(std::istream& in, const std::string& path, torch::Device device);
+  // Loads through `load` (a file or in-memory bytes), then checks the metadata and the weights' checksum.
+  static Policy from_source(const std::function<torch::jit::Module(torch::jit::ExtraFilesMap&)>& load,
+                            const std::string& path, torch::Device device);
   std::string path_;
   torch::jit::Module module_;
   PolicyMetadata metadata_;
