@@ -116,9 +116,13 @@ class Presets(unittest.TestCase):
         return harness.ddpg("train", *args, "--print-config", check=True).stdout
 
     def test_shipped_preset_files_equal_the_built_in_presets(self):
-        for name in ["report", "paper"]:
+        for name in ["report", "paper", "cleanrl"]:
             path = os.path.join(harness.ARGS.source, "configs", name + ".toml")
             self.assertEqual(self.print_config("--config", path), self.print_config("--preset", name), name)
+            # Every key written out, none left to the preset: the file is --print-config's output.
+            with open(path) as f:
+                keys = "".join(l for l in f if not l.startswith("#"))
+            self.assertEqual(keys, self.print_config("--preset", name), name + ".toml lacks keys: regenerate it")
 
     def test_the_reports_four_runs(self):
         expect = {"pendulum_ou": ("Pendulum-v1", "ou", 300), "pendulum_gauss": ("Pendulum-v1", "gauss", 300),
