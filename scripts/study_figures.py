@@ -40,19 +40,35 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
-def training_curve(run_dir):
-    """(training episode numbers from 1, returns)."""
+def training_curve(run_dir, steps=False):
+    """(training episode numbers from 1, or env steps at each episode's end; returns)."""
     rows = read_csv(os.path.join(run_dir, "episodes.csv"))
-    return np.array([int(r["episode"]) + 1 for r in rows]), np.array([float(r["return"]) for r in rows])
+    xs = [int(r["total_steps"]) if steps else int(r["episode"]) + 1 for r in rows]
+    return np.array(xs), np.array([float(r["return"]) for r in rows])
 
 
-def testing_curve(run_dir):
-    """(training episodes done at each test point, mean test return there)."""
+def testing_curve(run_dir, steps=False):
+    """(training episodes done, or env steps, at each test point; mean test return there)."""
     points = {}
     for r in read_csv(os.path.join(run_dir, "eval.csv")):
-        points.setdefault(int(r["after_episode"]) + 1, []).append(float(r["return"]))
+        x = int(r["total_steps"]) if steps else int(r["after_episode"]) + 1
+        points.setdefault(x, []).append(float(r["return"]))
     xs = sorted(points)
     return np.array(xs), np.array([np.mean(points[x]) for x in xs])
+
+
+def on_common_steps(curves, points=200):
+    """Curves over env steps end their episodes at different steps: each seed interpolated onto one
+    grid, NaN outside the steps it covers."""
+    lo = min(xs[0] for xs, _ in curves)
+    hi = max(xs[-1] for xs, _ in curves)
+    grid = np.linspace(lo, hi, points)
+    out = []
+    for xs, ys in curves:
+        y = np.interp(grid, xs, ys)
+        y[(grid < xs[0]) | (grid > xs[-1])] = np.nan
+        out.append((grid, y))
+    return out
 
 
 def arm_label(arm, arms):
@@ -72,15 +88,21 @@ def band_plots(ax, arms_curves):
     """Per arm: each seed faint, then the interquartile band and median over the seeds that
     reached each x. All seeds first, medians last, so that no arm hides another's median."""
     summaries = []
-    for curves, color, label in arms_curves:
+    for curves, color, label, steps in arms_curves:
+        curves = [(xs, ys) for xs, ys in curves if len(xs) > 0]  # a run too short for one point
+        if not curves:
+            continue
         for xs, ys in curves:
             ax.plot(xs, ys, color=color, alpha=0.15, linewidth=0.6)
+        if steps:
+            curves = on_common_steps(curves)
         longest = max(len(xs) for xs, _ in curves)
         grid = next(xs for xs, _ in curves if len(xs) == longest)
         stack = np.full((len(curves), longest), np.nan)
         for i, (_, ys) in enumerate(curves):
             stack[i, : len(ys)] = ys
-        summaries.append((grid, np.nanpercentile(stack, [25, 50, 75], axis=0), color, label))
+        with np.errstate(all="ignore"):
+            summaries.append((grid, np.nanpercentile(stack, [25, 50, 75], axis=0), color, label))
     for grid, (q25, _, q75), color, _ in summaries:
         ax.fill_between(grid, q25, q75, color=color, alpha=0.2, linewidth=0)
     for grid, (_, q50, _), color, label in summaries:
@@ -136,16 +158,18 @@ def main():
     for env in dict.fromkeys(a["env"] for a in arms):
         env_arms = [a for a in arms if a["env"] == env]
         threshold = env_arms[0]["threshold"]
+        steps = any(a.get("total_timesteps", 0) > 0 for a in env_arms)  # budgets in env steps: an env-step axis
         for kind, curve, ylabel in (("training", training_curve, "episode return (with exploration noise)"),
                                     ("testing", testing_curve, "mean noise-free test return")):
             fig, ax = plt.subplots(figsize=SIZE)
-            band_plots(ax, [([curve(d) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms))
+            band_plots(ax, [([curve(d, steps) for d in seeds_of(arm)], color[arm["name"]], arm_label(arm, arms), steps)
                             for arm in env_arms])
             if threshold is not None:
                 ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
             tag = REPORT_FIGURE.get((kind, env))
             title = f"{env}: {kind} return" + (f" ({tag})" if tag else "")
-            finish(fig, ax, os.path.join(out, f"{kind}_{env}.png"), title, "training episode", ylabel)
+            finish(fig, ax, os.path.join(out, f"{kind}_{env}.png"), title, "env steps" if steps else "training episode",
+                   ylabel)
 
         # Performance profile: for each value tau, the fraction of runs with a final test return above tau.
         fig, ax = plt.subplots(figsize=SIZE)

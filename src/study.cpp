@@ -118,7 +118,7 @@ Study parse_study(const std::string& text, const std::string& source) {
   if ((!grids || grids->empty()) && (!sweeps || sweeps->empty()))
     throw UsageError(source + ": a study needs at least one [[grid]] or [[sweep]] table");
 
-  // One arm: [set] with `keys` on top. Names are <env>_<noise><suffix>; a name seen before is refused,
+  // One arm: [set] with `keys` on top. Names are [<preset>_]<env>_<noise><suffix>; a name seen before is refused,
   // except that a sweep's point that is its own base is that base arm (`same_as_base`).
   std::set<std::string> arm_names;
   auto add_arm = [&](const toml::table& keys, const std::string& suffix, const std::string& where,
@@ -128,7 +128,9 @@ Study parse_study(const std::string& text, const std::string& source) {
     Config config = report_preset();
     apply_toml(config, toml_text(merged), where);
     config.seed = study.seeds.front();
-    const std::string name = config.env + "_" + config.noise + suffix;
+    // Arms of another preset than the report's say so first (studies/mujoco.toml mixes two).
+    const std::string name =
+        (config.preset == "report" ? "" : config.preset + "_") + config.env + "_" + config.noise + suffix;
     validate(config, where + " arm " + name);
     if (config.test_episodes < 1)
       throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "

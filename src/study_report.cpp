@@ -18,6 +18,11 @@
 namespace ddpg {
 namespace {
 
+// The "episodes" cell of an arm: its training episodes, or "N steps" where total_timesteps is the budget.
+std::string budget_text(const Config& c) {
+  return c.total_timesteps > 0 ? fmt::format("{} steps", c.total_timesteps) : std::to_string(c.episodes);
+}
+
 namespace fs = std::filesystem;
 
 // Percentile bootstrap settings for every interval in the report.
@@ -146,6 +151,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                         {"env", arm.config.env},
                         {"noise", arm.config.noise},
                         {"episodes", arm.config.episodes},
+                        {"total_timesteps", arm.config.total_timesteps},
                         {"warmup_episodes", arm.config.warmup_episodes},
                         {"axes", axes},
                         {"sweep", arm.sweep_base ? nlohmann::json{{"base", true}}
@@ -160,7 +166,8 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                         {"finished", finals[a].size()}};
     const std::size_t n = finals[a].size();
     if (n == 0) {
-      md += fmt::format("| {} | {} | 0 of {} finished | | | | | | |\n", arm.name, arm.config.episodes, by_arm[a].size());
+      md += fmt::format("| {} | {} | 0 of {} finished | | | | | | |\n", arm.name, budget_text(arm.config),
+                        by_arm[a].size());
       stats_rows.push_back({arm.name, arm.config.env, arm.config.noise, std::to_string(arm.config.episodes),
                      std::to_string(by_arm[a].size()), "0", "", "", "", "", "", "", "", "", "",
                      threshold_cell, "", "", "", "", "", "", "", ""});
@@ -206,7 +213,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
     row.insert(row.end(), success_cells.begin(), success_cells.end());
     stats_rows.push_back(std::move(row));
     md += fmt::format("| {} | {} | {}{} | {:.1f} {} | {:.1f} {} | {:.1f} | {:.1f} .. {:.1f} | {} |\n", arm.name,
-                      arm.config.episodes, n, n < by_arm[a].size() ? fmt::format(" of {}", by_arm[a].size()) : "",
+                      budget_text(arm.config), n, n < by_arm[a].size() ? fmt::format(" of {}", by_arm[a].size()) : "",
                       s.mean, ci_text(mean_ci, 1), iqm, ci_text(iqm_ci, 1), med, s.min, s.max, success_md);
   }
 

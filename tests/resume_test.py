@@ -1,7 +1,9 @@
 """Checkpoints and exact resume: SIGKILL at an arbitrary moment then --resume
 gives the same bytes as a run never interrupted; SIGTERM/SIGINT checkpoint
 and exit 143/130; corrupt checkpoints are reported; config changes refused."""
+import csv
 import filecmp
+import json
 import os
 import random
 import signal
@@ -76,6 +78,32 @@ class Resume(unittest.TestCase):
             self.assertGreater(manifests[-1], "checkpoint-000000000800.pt.json")
             harness.ddpg("train", "--resume", run, check=True)
             self.assert_same_as_reference(run)
+
+    def test_a_mujoco_task_stopped_mid_episode_resumes_bit_identically_and_exports(self):
+        if "HalfCheetah-v4" not in harness.ddpg("env", "list", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo")
+        # The cleanrl preset, shortened: a step budget that ends mid-episode, random warm-up steps, the
+        # actor every 2nd step, minibatches with replacement; the checkpoint holds MuJoCo's whole mjData.
+        run_args = ["--env", "HalfCheetah-v4", "--preset", "cleanrl", "--seed", "3", "--set", "total_timesteps=3500",
+                    "--set", "warmup_steps=1000", "--set", "batch_size=64", "--set", "checkpoint_every=1",
+                    "--set", "test_every=2", "--set", "test_episodes=1"]
+        reference = harness.tmp("mujoco-reference")
+        harness.ddpg("train", *run_args, "--out", reference, check=True)
+        run = harness.tmp("mujoco-stopped")
+        proc = subprocess.Popen([harness.ARGS.ddpg, "train", *run_args, "--out", run], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        harness.interrupt_mid_episode(proc, os.path.join(run, "episodes.csv"), 2, 0.5, signal.SIGTERM)
+        self.assertEqual(proc.returncode, 143, "the run did not stop on SIGTERM mid-way")
+        harness.ddpg("train", "--resume", run, check=True)
+        self.assert_same_as_reference(run, reference)
+        with open(os.path.join(run, "summary.json")) as f:
+            summary = json.load(f)
+        self.assertEqual(summary["total_steps"], 3500)
+        # The exported policy repeats the final test episode from its seeded start.
+        r = harness.ddpg("eval", "--policy", os.path.join(run, "actor.pt"), "--episodes", "1", check=True)
+        with open(os.path.join(run, "eval.csv")) as f:
+            last = list(csv.DictReader(f))[-1]
+        self.assertIn(f"return  {float(last['return']):.4f}", r.stdout)
 
     def test_completed_run_and_longer_budget(self):
         run = harness.tmp("complete")

@@ -194,6 +194,49 @@ class Interrupt(unittest.TestCase):
 SOLVED = "[success_threshold]\n'Pendulum-v1' = -200\n"
 
 
+MUJOCO = """
+name = "mujoco"
+seeds = [5]
+[set]
+test_every = 1
+test_episodes = 1
+[[grid]]
+preset = "cleanrl"
+env = "HalfCheetah-v4"
+total_timesteps = 1500
+warmup_steps = 1000
+batch_size = 64
+[[grid]]
+preset = "paper"
+env = "InvertedPendulum-v4"
+total_timesteps = 300
+batch_norm = [true, false]
+"""
+
+
+class MujocoStudy(unittest.TestCase):
+    def test_mujoco_tasks_presets_and_step_budgets(self):
+        if "HalfCheetah-v4" not in harness.ddpg("env", "list", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo")
+        out = harness.tmp("mujoco")
+        harness.ddpg("study", "--config", write(harness.tmp("mujoco.toml"), MUJOCO), "--out", out, "-j", "2",
+                     check=True)
+        arms = ["cleanrl_HalfCheetah-v4_gauss", "paper_InvertedPendulum-v4_ou_batch_norm-true",
+                "paper_InvertedPendulum-v4_ou_batch_norm-false"]
+        self.assertEqual(sorted(os.listdir(os.path.join(out, "runs"))), sorted(arms))
+        for arm, steps in zip(arms, (1500, 300, 300)):
+            with open(os.path.join(out, "runs", arm, "seed5", "summary.json")) as f:
+                self.assertEqual(json.load(f)["total_steps"], steps, arm)
+        with open(os.path.join(out, "stats.md")) as f:
+            stats = f.read()
+        self.assertIn("| cleanrl_HalfCheetah-v4_gauss | 1500 steps | 1 |", stats)
+        comparisons = rows(os.path.join(out, "comparisons.csv"))
+        self.assertEqual([(c["env"], c["differs_in"]) for c in comparisons], [("InvertedPendulum-v4", "batch_norm")])
+        for env in ("HalfCheetah-v4", "InvertedPendulum-v4"):
+            for kind in ("training", "testing", "profile"):
+                self.assertGreater(os.path.getsize(os.path.join(out, "figures", f"{kind}_{env}.png")), 5000)
+
+
 class BatchedStudy(unittest.TestCase):
     def test_runs_that_share_their_update_train_as_groups(self):
         spec = write(harness.tmp("batched.toml"), TINY)
