@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <torch/cuda.h>
 #include <ATen/record_function.h>
 #include <torch/torch.h>
@@ -67,9 +68,61 @@ double aten_calls_per_call(Fn&& fn, int calls = 20) {
 
 }  // namespace
 
+// Training speed on one task with the cleanrl and paper presets: env steps/s after a short random
+// warm-up (one batch), every update path that applies, side by side in one sitting.
+std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
+  std::vector<BenchRow> rows;
+  struct Arm {
+    std::string name;
+    Config config;
+  };
+  std::vector<Arm> arms;
+  arms.push_back({"cleanrl preset", cleanrl_preset()});
+  arms.push_back({"paper preset", paper_preset()});
+  arms.push_back({"paper preset, no batch norm", paper_preset()});
+  arms.back().config.batch_norm = false;
+  const auto env = make_env(o.train_env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  for (Arm& arm : arms) {
+    Config& e = arm.config;
+    e.env = o.train_env;
+    e.total_timesteps = o.train_steps;
+    e.warmup_episodes = 0;
+    e.warmup_steps = e.batch_size;
+    e.test_episodes = 0;
+    e.threads = o.threads;
+    e.device = o.device;
+    std::string declined;  // why the CPU engine does not train this network, if it does not
+    for (const char* engine : {"auto", "reference"}) {
+      e.engine = engine;
+      const DDPG probe(e, obs, act, resolve_device(o.device));
+      const bool fast = probe.uses_cpu_engine();
+      // Where the CPU engine declines the network (batch norm), the reference row alone says why.
+      if (e.engine == "auto" && !fast && probe.device().is_cpu()) {
+        declined = probe.engine_reason();
+        continue;
+      }
+      const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
+      remove_tree(dir.string());
+      const TrainResult r = train(e, dir.string(), TrainOptions{});
+      remove_tree(dir.string());
+      const std::string path = fast                       ? "CPU engine"
+                               : !probe.device().is_cpu() ? "on " + probe.device().str()
+                               : declined.empty()         ? "reference"
+                                                          : "reference: the CPU engine declines it (" + declined + ")";
+      rows.push_back({fmt::format("train {}, {}{}", o.train_env, arm.name, e.engine == "reference" ? ", reference" : ""),
+                      r.steps_per_second, "steps/s",
+                      fmt::format("{} nets, batch {}, {} env steps, 1 critic update per step; {}",
+                                  fmt::join(e.actor_hidden, "-"), e.batch_size, o.train_steps, path)});
+    }
+  }
+  return rows;
+}
+
 std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
   configure_runtime(o.threads);
   const torch::Device device = resolve_device(o.device);
+  if (!o.train_env.empty()) return task_training_rows(o);
   std::vector<BenchRow> rows;
 
   for (const auto& id : registered_env_ids()) {

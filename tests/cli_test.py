@@ -53,6 +53,22 @@ class BadInput(unittest.TestCase):
         self.expect_error(["bench", "--seconds", "-1"], "--seconds", "must be > 0, got -1")
         self.expect_error(["bench", "--device", "tpu"], "unknown device 'tpu'")
 
+    def test_bench_of_a_task_with_the_presets(self):
+        import json
+        if "HalfCheetah-v4" not in harness.ddpg("env", "list", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo")
+        r = harness.ddpg("bench", "--env", "HalfCheetah-v4", "--quick", "--steps", "300", "--json", check=True)
+        rows = {row["name"]: row for row in json.loads(r.stdout)["results"]}
+        self.assertEqual(sorted(rows), sorted(f"train HalfCheetah-v4, {arm}" for arm in (
+            "cleanrl preset", "cleanrl preset, reference", "paper preset, reference", "paper preset, no batch norm",
+            "paper preset, no batch norm, reference")))
+        for row in rows.values():
+            self.assertGreater(row["value"], 0, row["name"])
+        # Batch norm: the engine declines it, and the one row says so.
+        self.assertIn("the CPU engine declines it", rows["train HalfCheetah-v4, paper preset, reference"]["note"])
+        self.assertIn("CPU engine", rows["train HalfCheetah-v4, cleanrl preset"]["note"])
+        self.expect_error(["bench", "--env", "Nope-v0"], "unknown environment id 'Nope-v0'")
+
     def test_env_list(self):
         r = harness.ddpg("env", "list", check=True)
         self.assertIn("Pendulum-v1", r.stdout)

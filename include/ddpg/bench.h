@@ -19,6 +19,10 @@ struct BenchOptions {
   bool end_to_end = true;
   int end_to_end_episodes = 10;
   bool batched = false;  // also time BatchedDDPG's update of K agents (always on CUDA)
+  // Non-empty: instead of Pendulum's update rows, train this env with the cleanrl and paper presets
+  // (paper with and without batch normalization), each path side by side, `train_steps` env steps each.
+  std::string train_env;
+  long long train_steps = 3000;
 };
 
 std::vector<BenchRow> run_benchmarks(const BenchOptions& options);

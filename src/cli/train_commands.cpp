@@ -315,6 +315,7 @@ int run_bench(const BenchArgs& args) {
   if (args.quick) {
     o.seconds = 0.2;
     o.end_to_end_episodes = 1;
+    o.train_steps = std::min<long long>(o.train_steps, 600);
   }
   const auto rows = run_benchmarks(o);
   const BuildInfo b = build_info();
@@ -335,16 +336,19 @@ int run_bench(const BenchArgs& args) {
     j["threads"] = o.threads;
     j["device"] = o.device;
     j["results"] = nlohmann::json::array();
-    for (const auto& r : rows) j["results"].push_back({{"name", r.name}, {"value", r.value}, {"unit", r.unit}});
+    for (const auto& r : rows)
+      j["results"].push_back({{"name", r.name}, {"value", r.value}, {"unit", r.unit}, {"note", r.note}});
     std::cout << j.dump(2) << "\n";
     return 0;
   }
   std::cout << fmt::format("LibTorch {}, BLAS: {}, update: {}, threads: {}, device: {}\n\n", b.torch_version,
                            b.blas_at_runtime, engine, o.threads, o.device);
-  std::cout << fmt::format("| {:<46} | {:>12} | {:<8} | {} |\n|{:-<48}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", "value",
-                           "unit", "note", "", "", "", "");
+  std::size_t width = 46;
+  for (const auto& r : rows) width = std::max(width, r.name.size());
+  std::cout << fmt::format("| {:<{}} | {:>12} | {:<8} | {} |\n|{:-<{}}|{:->14}|{:-<10}|{:-<6}|\n", "measurement", width,
+                           "value", "unit", "note", "", width + 2, "", "", "");
   for (const auto& r : rows)
-    std::cout << fmt::format("| {:<46} | {:>12.4g} | {:<8} | {} |\n", r.name, r.value, r.unit, r.note);
+    std::cout << fmt::format("| {:<{}} | {:>12.4g} | {:<8} | {} |\n", r.name, width, r.value, r.unit, r.note);
   return 0;
 }
 
@@ -392,6 +396,10 @@ std::vector<Command> add_train_commands(CLI::App& app) {
   bench->add_flag("--json", b->json, "machine-readable output");
   bench->add_flag("--quick", b->quick, "short measurements (a smoke test)");
   bench->add_flag("--batched", b->options.batched, "also time the update of K agents as one (always on CUDA)");
+  bench->add_option("--env", b->options.train_env,
+                    "only training speed on this env (a MuJoCo task, say) with the cleanrl and paper presets, each "
+                    "update path side by side");
+  bench->add_option("--steps", b->options.train_steps, "env steps of each --env training run")->check(kPositive);
   return {{train, [args] { return run_train(*args); }}, {bench, [b] { return run_bench(*b); }}};
 }
 
