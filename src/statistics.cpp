@@ -111,4 +111,26 @@ Interval probability_of_improvement_ci(const std::vector<double>& a, const std::
   return percentile_interval(std::move(results), level);
 }
 
+Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule) {
+  Slumps s;
+  bool in_slump = false;
+  double started = 0;
+  for (const TestPoint& p : points) {
+    if (in_slump) {
+      if (p.mean >= rule.level) {
+        in_slump = false;
+        s.recoveries.push_back(p.episodes - started);
+      }
+    } else if (s.reached && p.mean < rule.level - rule.drop) {
+      in_slump = true;
+      started = p.episodes;
+      ++s.count;
+    } else if (p.mean >= rule.level) {
+      s.reached = true;
+    }
+  }
+  s.ends_in_slump = in_slump;
+  return s;
+}
+
 }  // namespace ddpg

@@ -71,9 +71,10 @@ Study parse_study(const std::string& text, const std::string& source) {
   }
   for (const auto& [key, node] : t) {
     const std::string k(key.str());
-    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold")
-      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]] and "
-                                   "[success_threshold])",
+    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
+        k != "slump")
+      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
+                                   "[success_threshold] and [slump])",
                                    source, k));
   }
   Study study;
@@ -111,6 +112,27 @@ Study parse_study(const std::string& text, const std::string& source) {
       thresholds[env] = *node.value<double>();
     }
   }
+  // Slumps: a test mean below level - drop after once reaching level (REPRODUCTION.md, "Slumps").
+  // Pendulum: a swing-up policy scores about -150 to -260 here, a slumped one below -400. MountainCar:
+  // 90 is reaching the goal in every test episode, below 0 is reaching it in none.
+  std::map<std::string, SlumpRule> slump_rules = {{"Pendulum-v1", {-300, 100}},
+                                                  {"MountainCarContinuous-v0", {90, 90}}};
+  if (t.contains("slump")) {
+    const toml::table* table = t["slump"].as_table();
+    if (!table) throw UsageError(source + ": 'slump' must be a table of env = { level = L, drop = D }");
+    for (const auto& [key, node] : *table) {
+      const std::string env(key.str());
+      if (!is_registered_env(env))
+        throw UsageError(fmt::format("{}: [slump] names an unknown environment '{}'", source, env));
+      const toml::table* rule = node.as_table();
+      const auto level = rule ? (*rule)["level"].value<double>() : std::nullopt;
+      const auto drop = rule ? (*rule)["drop"].value<double>() : std::nullopt;
+      if (!level || !drop || rule->size() != 2)
+        throw UsageError(fmt::format("{}: [slump] '{}' must be {{ level = L, drop = D }} (two numbers)", source, env));
+      if (!(*drop > 0)) throw UsageError(fmt::format("{}: [slump] '{}': drop must be > 0", source, env));
+      slump_rules[env] = {*level, *drop};
+    }
+  }
   const toml::array* grids = t["grid"].as_array();
   const toml::array* sweeps = t["sweep"].as_array();
   if (grids && !grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
@@ -144,6 +166,7 @@ Study parse_study(const std::string& text, const std::string& source) {
       arm.success_threshold = it->second;
     else
       arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
+    if (const auto it = slump_rules.find(config.env); it != slump_rules.end()) arm.slump = it->second;
     study.arms.push_back(arm);
     return study.arms.back();
   };

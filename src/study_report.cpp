@@ -34,12 +34,14 @@ struct RunResult {
   bool finished = false;
   double final_return = 0;          // mean of the final noise-free test episodes
   double first_success = kNever;    // training episodes until the test mean first reached the threshold
+  Slumps slumps;                    // with the arm's slump rule
   long long total_steps = 0;
   double wall_seconds = 0, steps_per_second = 0;
 };
 
-// eval.csv: after_episode,total_steps,test_episode,return,length,terminated
-double first_success_episode(const fs::path& eval_csv, double threshold) {
+// eval.csv: after_episode,total_steps,test_episode,return,length,terminated. One point per evaluation:
+// the training episodes done (after_episode + 1) and the mean of its test returns.
+std::vector<TestPoint> test_points(const fs::path& eval_csv) {
   std::ifstream in(eval_csv);
   std::string line;
   std::getline(in, line);
@@ -54,8 +56,14 @@ double first_success_episode(const fs::path& eval_csv, double threshold) {
     s.first += std::stod(ret);
     s.second += 1;
   }
-  for (const auto& [after, s] : sums)
-    if (s.first / s.second >= threshold) return static_cast<double>(after + 1);
+  std::vector<TestPoint> points;
+  for (const auto& [after, s] : sums) points.push_back({static_cast<double>(after + 1), s.first / s.second});
+  return points;
+}
+
+double first_success_episode(const std::vector<TestPoint>& points, double threshold) {
+  for (const TestPoint& p : points)
+    if (p.mean >= threshold) return p.episodes;
   return kNever;
 }
 
@@ -71,7 +79,9 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   r.total_steps = summary.total_steps;
   r.wall_seconds = summary.wall_seconds;
   r.steps_per_second = summary.train_steps_per_second;
-  if (arm.success_threshold) r.first_success = first_success_episode(dir / "eval.csv", *arm.success_threshold);
+  const std::vector<TestPoint> points = test_points(dir / "eval.csv");
+  if (arm.success_threshold) r.first_success = first_success_episode(points, *arm.success_threshold);
+  if (arm.slump) r.slumps = find_slumps(points, *arm.slump);
   return r;
 }
 
@@ -217,6 +227,73 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                       s.mean, ci_text(mean_ci, 1), iqm, ci_text(iqm_ci, 1), med, s.min, s.max, success_md);
   }
 
+  // Slumps, per arm with a rule: of the finished runs that reached the level, how many slumped, how
+  // often, how long until they recovered, and how many ended inside a slump.
+  const std::vector<std::string> slump_header = {
+      "arm", "env", "level", "drop", "finished", "reached", "slumping", "slumping_ci_low", "slumping_ci_high",
+      "slumps_per_run", "recovered", "recovery_median", "recovery_q25", "recovery_q75", "ending_in_slump",
+      "ending_ci_low", "ending_ci_high"};
+  std::vector<std::vector<std::string>> slump_rows;
+  std::string slump_md;
+  for (std::size_t a = 0; a < study.arms.size(); ++a) {
+    const StudyArm& arm = study.arms[a];
+    if (!arm.slump || finals[a].empty()) continue;
+    int reached = 0, slumping = 0, ending = 0, slumps = 0;
+    std::vector<double> recoveries;
+    for (const auto& r : by_arm[a]) {
+      if (!r.finished || !r.slumps.reached) continue;
+      ++reached;
+      slumping += r.slumps.count > 0;
+      ending += r.slumps.ends_in_slump;
+      slumps += r.slumps.count;
+      recoveries.insert(recoveries.end(), r.slumps.recoveries.begin(), r.slumps.recoveries.end());
+    }
+    const std::string rule = fmt::format("reached {:g}, then below {:g}", arm.slump->level, arm.slump->level - arm.slump->drop);
+    nlohmann::json js = {{"level", arm.slump->level}, {"drop", arm.slump->drop}, {"reached", reached},
+                         {"finished", finals[a].size()}};
+    if (reached == 0) {
+      slump_md += fmt::format("| {} | {} | 0/{} | | | | |\n", arm.name, rule, finals[a].size());
+      slump_rows.push_back({arm.name, arm.config.env, format_number(arm.slump->level), format_number(arm.slump->drop),
+                            std::to_string(finals[a].size()), "0", "", "", "", "", "", "", "", "", "", "", ""});
+      json["arms"][a]["slumps"] = js;
+      continue;
+    }
+    const Interval slump_ci = wilson_interval(slumping, reached), end_ci = wilson_interval(ending, reached);
+    const double per_run = static_cast<double>(slumps) / reached;
+    std::string recovery_md = "-";
+    std::vector<std::string> recovery_cells(3, "");
+    if (!recoveries.empty()) {
+      const double m = median(recoveries), q25 = quantile(recoveries, 0.25), q75 = quantile(recoveries, 0.75);
+      recovery_md = fmt::format("{:.0f} [{:.0f}, {:.0f}] ({} recovered)", m, q25, q75, recoveries.size());
+      recovery_cells = {format_number(m), format_number(q25), format_number(q75)};
+      js["recovery_episodes"] = {{"median", m}, {"q25", q25}, {"q75", q75}, {"recovered", recoveries.size()}};
+    }
+    js["slumping"] = slumping;
+    js["slumping_ci"] = {slump_ci.low, slump_ci.high};
+    js["slumps_per_run"] = per_run;
+    js["ending_in_slump"] = ending;
+    js["ending_ci"] = {end_ci.low, end_ci.high};
+    json["arms"][a]["slumps"] = js;
+    slump_rows.push_back({arm.name, arm.config.env, format_number(arm.slump->level), format_number(arm.slump->drop),
+                          std::to_string(finals[a].size()), std::to_string(reached), std::to_string(slumping),
+                          format_number(slump_ci.low), format_number(slump_ci.high), format_number(per_run),
+                          std::to_string(recoveries.size()), recovery_cells[0], recovery_cells[1], recovery_cells[2],
+                          std::to_string(ending), format_number(end_ci.low), format_number(end_ci.high)});
+    slump_md += fmt::format("| {} | {} | {}/{} | {}/{} ({:.0f}%, CI {:.0f}-{:.0f}%) | {:.2f} | {} | "
+                            "{}/{} ({:.0f}%, CI {:.0f}-{:.0f}%) |\n",
+                            arm.name, rule, reached, finals[a].size(), slumping, reached, 100.0 * slumping / reached,
+                            100 * slump_ci.low, 100 * slump_ci.high, per_run, recovery_md, ending, reached,
+                            100.0 * ending / reached, 100 * end_ci.low, 100 * end_ci.high);
+  }
+  if (!slump_md.empty())
+    md += "\nSlumps, from each run's noise-free test means in eval.csv: once a test mean reached the level, a test "
+          "mean below the lower mark begins a slump, which ends (recovers) at the next test mean back at the level. "
+          "Shares are of the runs that reached the level, with 95% Wilson intervals; recovery in training episodes "
+          "from a slump's first test point:\n\n"
+          "| arm | slump rule | runs that reached it | runs that slumped | slumps per run | episodes to recover: "
+          "median [IQR] | runs ending in a slump |\n| --- | --- | --- | --- | --- | --- | --- |\n" +
+          slump_md;
+
   // Pairs of arms on one env that differ in one config key (the episode
   // budget aside: the report trained MountainCar Gauss for 100 episodes).
   const std::vector<std::string> cmp_header = {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b",
@@ -249,6 +326,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows));
   write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows));
   write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows));
+  write_file_atomically((out / "slumps.csv").string(), csv_text(slump_header, slump_rows));
   write_file_atomically((out / "stats.json").string(), json.dump(2) + "\n");
   write_file_atomically((out / "stats.md").string(), md);
   return md;

@@ -90,5 +90,35 @@ TEST(Statistics, ProbabilityOfImprovementCountsTiesAsHalf) {
   EXPECT_GT(mixed.high, probability_of_improvement({1, 5, 9}, {2, 6, 8}));
 }
 
+TEST(Statistics, SlumpsFollowTheRuleAsWritten) {
+  const SlumpRule rule{-300, 100};  // reached -300, then below -400
+  auto series = [](std::vector<double> means) {
+    std::vector<TestPoint> points;
+    for (std::size_t i = 0; i < means.size(); ++i) points.push_back({5.0 * (i + 1), means[i]});
+    return points;
+  };
+  // Never at the level: falling further is no slump.
+  Slumps s = find_slumps(series({-900, -700, -1200}), rule);
+  EXPECT_FALSE(s.reached);
+  EXPECT_EQ(s.count, 0);
+  // Below -400 before reaching -300 does not count; after it does, once until back at -300.
+  s = find_slumps(series({-900, -250, -390, -401, -800, -350, -299, -500, -280}), rule);
+  EXPECT_TRUE(s.reached);
+  EXPECT_EQ(s.count, 2);
+  ASSERT_EQ(s.recoveries.size(), 2u);
+  EXPECT_EQ(s.recoveries[0], 35 - 20);  // began at episode 20 (-401), back at the level at 35 (-299)
+  EXPECT_EQ(s.recoveries[1], 45 - 40);
+  EXPECT_FALSE(s.ends_in_slump);
+  // -400 exactly is not below the mark; -300 exactly is the level. A slump still open at the end.
+  s = find_slumps(series({-300, -400, -410, -350}), rule);
+  EXPECT_EQ(s.count, 1);
+  EXPECT_TRUE(s.recoveries.empty());
+  EXPECT_TRUE(s.ends_in_slump);
+  // MountainCar's rule: reached the goal in every test episode, then in none.
+  s = find_slumps(series({-0.5, 93, 45, -0.2, 93.4}), SlumpRule{90, 90});
+  EXPECT_EQ(s.count, 1);
+  EXPECT_EQ(s.recoveries, std::vector<double>{5});
+}
+
 }  // namespace
 }  // namespace ddpg

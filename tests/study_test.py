@@ -7,6 +7,7 @@ import glob
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import time
@@ -144,6 +145,31 @@ class Study(unittest.TestCase):
         bad = harness.ddpg("study", "report", harness.ARGS.tmp)
         self.assertEqual(bad.returncode, 2)
         self.assertIn("no study.toml", bad.stderr)
+
+    def test_slumps_are_counted_from_eval_csv_as_the_rule_says(self):
+        # Hand-made test curves in place of two finished runs' eval.csv (3 test episodes per point).
+        out = harness.tmp("slumps")
+        shutil.copytree(self.out, out)
+        curves = {"seed1": [-1200, -280, -450, -290, -500], "seed2": [-900, -250, -260, -240, -230]}
+        for seed, means in curves.items():
+            path = os.path.join(out, "runs", "Pendulum-v1_ou", seed, "eval.csv")
+            with open(path, "w") as f:
+                f.write("after_episode,total_steps,test_episode,return,length,terminated\n")
+                for k, m in enumerate(means):
+                    for i, d in enumerate((-10, 0, 10)):  # the point's mean is m
+                        f.write(f"{10 * k + 9},{2000 * (k + 1)},{i},{m + d},200,0\n")
+        harness.ddpg("study", "report", out, "--no-figures", check=True)
+        row = next(r for r in rows(os.path.join(out, "slumps.csv")) if r["arm"] == "Pendulum-v1_ou")
+        self.assertEqual((row["level"], row["drop"], row["finished"], row["reached"]), ("-300", "100", "2", "2"))
+        # seed1 slumps at episode 30 (-450), recovers at 40 (-290), slumps again at 50 and ends there.
+        self.assertEqual((row["slumping"], row["slumps_per_run"], row["recovered"], row["recovery_median"]),
+                         ("1", "1", "1", "10"))
+        self.assertEqual(row["ending_in_slump"], "1")
+        with open(os.path.join(out, "stats.json")) as f:
+            arm = next(a for a in json.load(f)["arms"] if a["name"] == "Pendulum-v1_ou")
+        self.assertEqual(arm["slumps"]["slumping"], 1)
+        with open(os.path.join(out, "stats.md")) as f:
+            self.assertIn("| Pendulum-v1_ou | reached -300, then below -400 | 2/2 | 1/2 (50%", f.read())
 
     def test_a_changed_study_is_refused_naming_the_key(self):
         changed = write(harness.tmp("changed.toml"), TINY.replace("test_episodes = 1", "test_episodes = 1\ngamma = 0.99"))
@@ -301,6 +327,10 @@ class BadStudyFiles(unittest.TestCase):
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[[sweep]]\nenv = 'Pendulum-v1'\ntau = [0.1]\n",
          "the sweep's base arm 'Pendulum-v1_ou' is also an arm of a [[grid]]"),
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[success_threshold]\n'Pendulum-v2' = 1\n", "unknown environment 'Pendulum-v2'"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[slump]\n'Pendulum-v1' = { level = -300 }\n",
+         "[slump] 'Pendulum-v1' must be { level = L, drop = D }"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[slump]\n'Pendulum-v1' = { level = -300, drop = -5 }\n",
+         "drop must be > 0"),
     ]
 
     def test_each_bad_file_gives_one_line_and_exit_2(self):

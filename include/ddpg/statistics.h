@@ -47,4 +47,22 @@ Interval probability_of_improvement_ci(const std::vector<double>& a, const std::
 
 inline constexpr double kNever = std::numeric_limits<double>::infinity();
 
+// Slumps (REPRODUCTION.md, "Slumps"), read from a run's noise-free test means in training order. Once a
+// test mean has reached `level`, a test mean below level - drop begins a slump; the slump ends, recovered,
+// at the next test mean >= level again. Checkable by hand from eval.csv.
+struct SlumpRule {
+  double level = 0, drop = 0;
+};
+struct TestPoint {
+  double episodes = 0;  // training episodes done (eval.csv's after_episode + 1)
+  double mean = 0;      // mean return of that evaluation's test episodes
+};
+struct Slumps {
+  bool reached = false;            // a test mean reached the level
+  int count = 0;                   // slumps begun
+  std::vector<double> recoveries;  // per recovered slump: training episodes from its first point to recovery
+  bool ends_in_slump = false;      // the last test point lies in a slump not recovered
+};
+Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule);
+
 }  // namespace ddpg

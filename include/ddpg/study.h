@@ -22,6 +22,9 @@
 //   actor_lr = [1e-4, 3e-3]
 //   [success_threshold]         # final test return that counts as solved, per env; default: the
 //   "Pendulum-v1" = -200        # env's reward_threshold (ddpg env list); none: no success rate
+//   [slump]                     # the slump rule per env (statistics.h, find_slumps); defaults:
+//   "Pendulum-v1" = { level = -300, drop = 100 }   # these two; other envs: no slump statistics
+//   "MountainCarContinuous-v0" = { level = 90, drop = 90 }
 //
 // The output directory holds study.toml (a copy of the file), runs/<arm>/seed<N>/
 // (run directories), logs/, and after the runs: runs.csv, stats.csv,
@@ -33,6 +36,7 @@
 #include <vector>
 
 #include "ddpg/config.h"
+#include "ddpg/statistics.h"
 
 namespace ddpg {
 
@@ -42,6 +46,9 @@ struct StudyArm {
   std::vector<std::pair<std::string, std::string>> axes;  // the grid's key = value pairs
   // The study file's, else the env's reward_threshold; none: the report leaves the success rate out.
   std::optional<double> success_threshold;
+  // The study file's [slump] rule for the arm's env, else the default for Pendulum and MountainCar; none:
+  // the report leaves the slump statistics out.
+  std::optional<SlumpRule> slump;
   // A [[sweep]]'s arms: its base (sweep_base), or one key set to one value around the base arm `sweep_of`.
   bool sweep_base = false;
   std::string sweep_key, sweep_value, sweep_of;
