@@ -13,13 +13,13 @@ namespace ddpg {
 
 void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp_avg, torch::Tensor& exp_avg_sq,
                  torch::Tensor& step, const torch::Tensor& update, const torch::Tensor& agent_of,
-                 const torch::optim::AdamOptions& o) {
+                 const torch::Tensor& lr, const torch::optim::AdamOptions& o) {
   torch::NoGradGuard no_grad;
   const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
   step.add_(update.to(step.scalar_type()));
   // Each agent's step size and 1 / sqrt(1 - beta2^t), in double as torch::optim::Adam has them
   // (1 - 0.999^t in float32 loses a third of its digits early on), then per element.
-  const auto step_size = (o.lr() / (1 - torch::pow(beta1, step))).to(p.scalar_type()).index_select(0, agent_of);
+  const auto step_size = (lr / (1 - torch::pow(beta1, step))).to(p.scalar_type()).index_select(0, agent_of);
   const auto correction2 = (1 / (1 - torch::pow(beta2, step)).sqrt()).to(p.scalar_type()).index_select(0, agent_of);
   const auto on = update.index_select(0, agent_of);
   const auto g = o.weight_decay() != 0 ? grad + o.weight_decay() * p : grad;
@@ -65,7 +65,6 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   if (const std::string why = unsupported(c); !why.empty()) throw std::invalid_argument("BatchedDDPG: " + why);
   batch_size_ = c.batch_size;
   gamma_ = c.gamma;
-  tau_ = c.tau;
   mask_terminals_ = c.mask_terminals;
 
   // Agent k: the networks a single run of configs[k] starts from (its seed's kTorchInit stream).
@@ -82,8 +81,20 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   critic_ = make_net(first.critic->layers(), true);
   actor_target_ = make_net(first.actor_target->layers(), false);
   critic_target_ = make_net(first.critic_target->layers(), false);
-  actor_.options = torch::optim::AdamOptions(c.actor_lr);
-  critic_.options = torch::optim::AdamOptions(c.critic_lr).weight_decay(c.critic_weight_decay);
+  critic_.options = torch::optim::AdamOptions().weight_decay(c.critic_weight_decay);
+  // What may differ per agent: the learning rates and tau, one value per agent as [K] tensors.
+  std::vector<double> actor_lr, critic_lr, tau;
+  for (const auto& config : configs) {
+    actor_lr.push_back(config.actor_lr);
+    critic_lr.push_back(config.critic_lr);
+    tau.push_back(config.tau);
+  }
+  const auto per_agent = [&](const std::vector<double>& v, torch::Dtype dtype) {
+    return torch::tensor(v, torch::kFloat64).to(torch::TensorOptions().dtype(dtype).device(device_));
+  };
+  actor_.lr = per_agent(actor_lr, torch::kFloat64);
+  critic_.lr = per_agent(critic_lr, torch::kFloat64);
+  tau_ = per_agent(tau, torch::kFloat32);
   for (std::int64_t k = 0; k < k_; ++k) load_agent(k, *starts[static_cast<std::size_t>(k)]);
 
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
@@ -270,7 +281,7 @@ void BatchedDDPG::update_on_device() {
   critic_.grad.zero_();
   critic_loss.sum().backward();  // the sum's gradient for agent k is that of agent k's own loss
   masked_adam(critic_.flat, critic_.grad, critic_.exp_avg, critic_.exp_avg_sq, critic_.step, updating_,
-              critic_.agent_of, critic_.options);
+              critic_.agent_of, critic_.lr, critic_.options);
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s)) against the
   // just-updated critic. The critic's weights need no gradient here (the reference's next zero_grad discards it).
@@ -282,10 +293,11 @@ void BatchedDDPG::update_on_device() {
   actor_.grad.zero_();
   actor_loss.sum().backward();
   masked_adam(actor_.flat, actor_.grad, actor_.exp_avg, actor_.exp_avg_sq, actor_.step, actor_updating_,
-              actor_.agent_of, actor_.options);
+              actor_.agent_of, actor_.lr, actor_.options);
 
   torch::NoGradGuard no_grad;
-  // Update the target networks: theta' <- tau theta + (1 - tau) theta', with the actor (policy_frequency)
+  // Update the target networks: theta' <- tau theta + (1 - tau) theta', with the actor (policy_frequency),
+  // each agent with its own tau
   const auto rate = actor_updating_.to(torch::kFloat32) * tau_;
   actor_target_.flat.lerp_(actor_.flat, rate.index_select(0, actor_.agent_of));
   critic_target_.flat.lerp_(critic_.flat, rate.index_select(0, critic_.agent_of));

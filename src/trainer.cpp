@@ -647,12 +647,26 @@ void check_group_fits(const Config& c, std::int64_t runs, std::int64_t replay_tr
   }
 }
 
+namespace {
+// What the runs of one group share. Not here: what BatchedDDPG keeps per agent (actor_lr, critic_lr,
+// tau), and what the update never sees (seeds, noise, budgets).
+constexpr const char* kGroupKeys[] = {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "batch_norm",
+                                      "target_batch_norm", "gamma", "batch_size", "critic_weight_decay",
+                                      "mask_terminals", "policy_frequency", "device", "engine", "cuda_graphs"};
+
+// The group keys in which two configs differ, as "key (a vs b), ...".
+std::string group_differences(const Config& a, const Config& b) {
+  std::string out;
+  for (const char* k : kGroupKeys)
+    if (value_text(a, k) != value_text(b, k))
+      out += fmt::format("{}{} ({} vs {})", out.empty() ? "" : ", ", k, value_text(a, k), value_text(b, k));
+  return out;
+}
+}  // namespace
+
 std::string group_key(const Config& c) {
   std::string key;
-  for (const char* k : {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "batch_norm",
-                        "target_batch_norm", "gamma", "tau", "batch_size", "actor_lr", "critic_lr",
-                        "critic_weight_decay", "mask_terminals", "policy_frequency", "device", "engine", "cuda_graphs"})
-    key += std::string(k) + "=" + value_text(c, k) + "\n";
+  for (const char* k : kGroupKeys) key += std::string(k) + "=" + value_text(c, k) + "\n";
   return key;
 }
 
@@ -689,9 +703,9 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
   for (const auto& r : group) {
     validate(r.config, r.dir);
     if (group_key(r.config) != group_key(group.front().config))
-      throw UsageError(fmt::format("runs '{}' and '{}' cannot train as one group: they differ in a key the update "
-                                   "sees ({})",
-                                   group.front().dir, r.dir, group_key(r.config)));
+      throw UsageError(fmt::format("runs '{}' and '{}' cannot train as one group: they differ in what the update "
+                                   "shares: {}",
+                                   group.front().dir, r.dir, group_differences(group.front().config, r.config)));
     replay_transitions += r.config.buffer_size;
   }
   check_group_fits(group.front().config, static_cast<std::int64_t>(group.size()), replay_transitions);

@@ -45,7 +45,8 @@ TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
   for (const auto& r : rounds) {
     const auto g = torch::randn({150});
     grads.push_back(g);
-    masked_adam(p, g, m, v, step, torch::tensor(std::vector<int>{r[0], r[1], r[2]}).to(torch::kBool), agent_of, o);
+    masked_adam(p, g, m, v, step, torch::tensor(std::vector<int>{r[0], r[1], r[2]}).to(torch::kBool), agent_of,
+                torch::tensor({1e-2, 1e-2, 1e-2}, torch::kFloat64), o);
   }
   EXPECT_TRUE(torch::equal(step, torch::tensor({1.0, 2.0, 0.0}, torch::kFloat64)));
   for (int k = 0; k < 3; ++k) {
@@ -130,6 +131,46 @@ TEST(BatchedDDPG, AgentsNeverMix) {
   auto zero = test::agent_of(test::reference_config(1), obs, act);
   group.copy_agent(0, *zero);
   EXPECT_EQ(adam_state(*zero->critic_optimizer, zero->critic->linear2->bias).step(), 3);
+}
+
+// A sweep trains as one group: agents that differ in actor_lr, critic_lr and tau
+// (each agent's own, as [K] tensors) train each exactly as they do alone, and
+// the values really reach the update (same seed, same data, another value: other networks).
+TEST(BatchedDDPG, AMixedGroupTrainsEachAgentAsItTrainsAlone) {
+  const int obs = 3, act = 1, updates = 5;
+  std::vector<Config> mixed = {test::reference_config(1), test::reference_config(1), test::reference_config(1),
+                               test::reference_config(1)};
+  mixed[1].actor_lr *= 3;
+  mixed[2].critic_lr *= 3;
+  mixed[3].tau *= 5;
+  BatchedDDPG group(mixed, obs, act, torch::kCPU);
+  std::vector<std::unique_ptr<BatchedDDPG>> alone;
+  for (const auto& c : mixed) alone.push_back(std::make_unique<BatchedDDPG>(std::vector<Config>{c}, obs, act, torch::kCPU));
+  const auto data = batches(updates, mixed[0].batch_size, obs, act, 14);
+  for (int u = 0; u < updates; ++u) {
+    for (std::int64_t k = 0; k < 4; ++k) {
+      put_rows(data[static_cast<std::size_t>(u)], group.minibatch_rows(k));  // the same data: only the values differ
+      put_rows(data[static_cast<std::size_t>(u)], alone[static_cast<std::size_t>(k)]->minibatch_rows(0));
+      alone[static_cast<std::size_t>(k)]->update({true});
+    }
+    group.update({true, true, true, true});
+  }
+  std::vector<std::vector<torch::Tensor>> in_group;
+  for (std::int64_t k = 0; k < 4; ++k) {
+    const auto& c = mixed[static_cast<std::size_t>(k)];
+    auto a = test::agent_of(c, obs, act), b = test::agent_of(c, obs, act);
+    group.copy_agent(k, *a);
+    alone[static_cast<std::size_t>(k)]->copy_agent(0, *b);
+    for (std::size_t i = 0; i < 4; ++i)
+      EXPECT_TRUE(torch::equal(test::nets(*a)[i], test::nets(*b)[i])) << "agent " << k << ", network " << i;
+    in_group.push_back(test::nets(*a));
+  }
+  // Each changed value reaches the update: the agent's networks differ from agent 0's (same seed, same data).
+  for (std::size_t k = 1; k < 4; ++k) {
+    bool same = true;
+    for (std::size_t i = 0; i < 4; ++i) same = same && torch::equal(in_group[k][i], in_group[0][i]);
+    EXPECT_FALSE(same) << "agent " << k << " trained as if its value were agent 0's";
+  }
 }
 
 TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {

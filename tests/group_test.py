@@ -86,6 +86,37 @@ class Group(unittest.TestCase):
         harness.ddpg("train", "--group", os.path.join(alone, "group.toml"), check=True)
         same_run(self, os.path.join(out, "short"), os.path.join(alone, "short"))
 
+    def test_a_mixed_group_trains_each_run_as_it_trains_alone(self):
+        # A sweep as one group: runs that differ in actor_lr, critic_lr and tau share a group (BatchedDDPG
+        # keeps them per agent); each trains the bytes it trains alone. Runs differing in batch size cannot.
+        out = harness.tmp("mixed")
+        os.makedirs(os.path.join(out, "configs"))
+        runs = [("base", 1, []), ("tau", 2, ["--set", "tau=0.05"]), ("lrs", 3, ["--set", "actor_lr=3e-3", "--set",
+                                                                             "critic_lr=3e-4"])]
+        for name, seed, extra in runs:
+            text = harness.ddpg("train", *SHORT, *extra, "--seed", str(seed), "--print-config", check=True).stdout
+            open(os.path.join(out, "configs", f"{name}.toml"), "w").write(text)
+        open(os.path.join(out, "group.toml"), "w").write(
+            "".join(f'[[run]]\ndir = "{n}"\nconfig = "configs/{n}.toml"\n' for n, _, _ in runs))
+        r = harness.ddpg("train", "--group", os.path.join(out, "group.toml"), check=True)
+        self.assertIn("3 runs as one batched group on cpu", r.stdout)
+        for name, seed, extra in runs[1:]:
+            alone = harness.tmp(f"mixed-alone-{name}")
+            harness.ddpg("train", "--seeds", str(seed), *SHORT, *extra, "--out", alone, check=True)
+            same_run(self, os.path.join(out, name), os.path.join(alone, f"seed{seed}"))
+        # The tau run really used its tau: seed 2 with the default tau trains other bytes.
+        self.assertFalse(filecmp.cmp(os.path.join(out, "tau", "agent.pt"), os.path.join(self.group, "seed2", "agent.pt"),
+                                     shallow=False))
+        text = harness.ddpg("train", *SHORT, "--set", "batch_size=32", "--seed", "4", "--print-config", check=True).stdout
+        open(os.path.join(out, "configs", "batch.toml"), "w").write(text)
+        open(os.path.join(out, "bad.toml"), "w").write(
+            '[[run]]\ndir = "b1"\nconfig = "configs/base.toml"\n[[run]]\ndir = "b2"\nconfig = "configs/batch.toml"\n')
+        r = harness.ddpg("train", "--group", os.path.join(out, "bad.toml"))
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("cannot train as one group", r.stderr)
+        self.assertIn("batch_size (256 vs 32)", r.stderr)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+
     def test_a_killed_group_resumes_to_the_same_bytes(self):
         rng = random.Random(3)
         for trial in range(2):

@@ -42,16 +42,18 @@ struct GraphOptions {
 // Adam (torch::optim::Adam's formula: L2 weight decay into the gradient) on K
 // agents' parameters, all in one tensor p, element i belonging to agent
 // agent_of[i]: only the agents whose update [K] (bool) is true take a step,
-// each with its own step count in step [K] (float64, on the device, so that a
-// CUDA graph can capture it).
+// each with its own step count in step [K] and its own learning rate in lr [K]
+// (both float64 on the device, so that a CUDA graph can capture them; the
+// options' lr is not used, their betas, eps and weight decay are).
 void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp_avg, torch::Tensor& exp_avg_sq,
                  torch::Tensor& step, const torch::Tensor& update, const torch::Tensor& agent_of,
-                 const torch::optim::AdamOptions& options);
+                 const torch::Tensor& lr, const torch::optim::AdamOptions& options);
 
 class BatchedDDPG {
  public:
-  // One agent per config; they differ at most in what the update does not see
-  // (seed, noise, budgets). Agent k starts from the weights of a single run of configs[k].
+  // One agent per config; they differ at most in what the update does not see (seed, noise,
+  // budgets) and in the per-agent values actor_lr, critic_lr and tau (a sweep trains as one
+  // group): group_key() is what they share. Agent k starts from the weights of a single run of configs[k].
   // configs[0].cuda_graphs = false runs every update and action as it is.
   BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
               torch::Device device, GraphOptions graphs = {});
@@ -106,7 +108,8 @@ class BatchedDDPG {
     torch::Tensor agent_of;           // the agent of each element of flat
     torch::Tensor grad;               // like flat; W's and b's .grad are its blocks (trained networks)
     torch::Tensor exp_avg, exp_avg_sq, step;  // Adam's state, step [K] (trained networks)
-    torch::optim::AdamOptions options{1e-3};
+    torch::Tensor lr;                         // [K] float64, each agent's learning rate (trained networks)
+    torch::optim::AdamOptions options{1e-3};  // betas, eps and weight decay, shared
   };
   Net make_net(const LayerStack& stack, bool trained) const;
   torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
@@ -119,7 +122,8 @@ class BatchedDDPG {
 
   std::int64_t k_, obs_, act_, batch_size_;
   torch::Device device_;
-  double gamma_, tau_;
+  double gamma_;
+  torch::Tensor tau_;  // [K] float32, each agent's soft-update rate
   bool mask_terminals_;
   Net actor_, critic_, actor_target_, critic_target_;
   // The update's and acting's inputs and outputs: fixed device tensors (a CUDA graph reads and writes

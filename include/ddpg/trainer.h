@@ -78,7 +78,7 @@ struct GroupRun {
   std::string dir;
 };
 // Trains the runs as one batched group on configs[0].device. They must agree
-// in everything the update sees (group_key()). Results in the runs' order.
+// in everything the update shares (group_key()). Results in the runs' order.
 std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const TrainOptions& options);
 // Refuses a batched group of `runs` runs of `config` (UsageError, one line naming both sides) when
 // what it needs exceeds what this machine has: the memory of BatchedDDPG on the group's device
@@ -86,7 +86,9 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const Tr
 // of each run's envs and buffers, and three open files per run. Called before anything is written.
 void check_group_fits(const Config& config, std::int64_t runs, std::int64_t replay_transitions);
 // The config keys that runs of one group must share, as one text: the
-// networks, the update's hyperparameters, the env (its shapes), the device.
+// networks, the update's hyperparameters but the per-agent ones (actor_lr,
+// critic_lr, tau: BatchedDDPG keeps them as [K] tensors), the env (its
+// shapes), the device. Noise, budgets and seeds are each run's own anyway.
 std::string group_key(const Config& config);
 
 }  // namespace ddpg
