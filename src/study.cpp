@@ -60,6 +60,24 @@ std::vector<const toml::node*> axis_values(const std::string& key, const toml::n
   return values;
 }
 
+// A per-env table of a study file ([success_threshold], [slump], [goal]): every key an environment
+// this build has, every value read into `into` by read(node) (nullopt: not of the table's shape).
+template <typename T, typename Read>
+void read_env_table(const toml::table& t, const std::string& name, const std::string& shape,
+                    const std::string& source, std::map<std::string, T>& into, Read read) {
+  if (!t.contains(name)) return;
+  const toml::table* table = t[name].as_table();
+  if (!table) throw UsageError(fmt::format("{}: '{}' must be a table of env = {}", source, name, shape));
+  for (const auto& [key, node] : *table) {
+    const std::string env(key.str());
+    if (!is_registered_env(env))
+      throw UsageError(fmt::format("{}: [{}] names an unknown environment '{}'", source, name, env));
+    const std::optional<T> value = read(node);
+    if (!value) throw UsageError(fmt::format("{}: [{}] '{}' must be {}", source, name, env, shape));
+    into[env] = *value;
+  }
+}
+
 }  // namespace
 
 Study parse_study(const std::string& text, const std::string& source) {
@@ -72,9 +90,9 @@ Study parse_study(const std::string& text, const std::string& source) {
   for (const auto& [key, node] : t) {
     const std::string k(key.str());
     if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
-        k != "slump")
+        k != "slump" && k != "goal")
       throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
-                                   "[success_threshold] and [slump])",
+                                   "[success_threshold], [slump] and [goal])",
                                    source, k));
   }
   Study study;
@@ -101,38 +119,25 @@ Study parse_study(const std::string& text, const std::string& source) {
     if (common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
   }
   std::map<std::string, double> thresholds;  // env -> final test return counted as solved
-  if (t.contains("success_threshold")) {
-    const toml::table* table = t["success_threshold"].as_table();
-    if (!table) throw UsageError(source + ": 'success_threshold' must be a table of env = number");
-    for (const auto& [key, node] : *table) {
-      const std::string env(key.str());
-      if (!is_registered_env(env))
-        throw UsageError(fmt::format("{}: [success_threshold] names an unknown environment '{}'", source, env));
-      if (!node.is_number()) throw UsageError(fmt::format("{}: [success_threshold] '{}' must be a number", source, env));
-      thresholds[env] = *node.value<double>();
-    }
-  }
+  const auto number = [](const toml::node& n) { return n.is_number() ? n.value<double>() : std::nullopt; };
+  read_env_table(t, "success_threshold", "a number", source, thresholds, number);
   // Slumps: a test mean below level - drop after once reaching level (REPRODUCTION.md, "Slumps").
   // Pendulum: a swing-up policy scores about -150 to -260 here, a slumped one below -400. MountainCar:
   // 90 is reaching the goal in every test episode, below 0 is reaching it in none.
   std::map<std::string, SlumpRule> slump_rules = {{"Pendulum-v1", {-300, 100}},
                                                   {"MountainCarContinuous-v0", {90, 90}}};
-  if (t.contains("slump")) {
-    const toml::table* table = t["slump"].as_table();
-    if (!table) throw UsageError(source + ": 'slump' must be a table of env = { level = L, drop = D }");
-    for (const auto& [key, node] : *table) {
-      const std::string env(key.str());
-      if (!is_registered_env(env))
-        throw UsageError(fmt::format("{}: [slump] names an unknown environment '{}'", source, env));
-      const toml::table* rule = node.as_table();
-      const auto level = rule ? (*rule)["level"].value<double>() : std::nullopt;
-      const auto drop = rule ? (*rule)["drop"].value<double>() : std::nullopt;
-      if (!level || !drop || rule->size() != 2)
-        throw UsageError(fmt::format("{}: [slump] '{}' must be {{ level = L, drop = D }} (two numbers)", source, env));
-      if (!(*drop > 0)) throw UsageError(fmt::format("{}: [slump] '{}': drop must be > 0", source, env));
-      slump_rules[env] = {*level, *drop};
-    }
-  }
+  read_env_table(t, "slump", "{ level = L, drop = D } with drop > 0", source, slump_rules,
+                 [](const toml::node& n) -> std::optional<SlumpRule> {
+                   const toml::table* rule = n.as_table();
+                   const auto level = rule ? (*rule)["level"].value<double>() : std::nullopt;
+                   const auto drop = rule ? (*rule)["drop"].value<double>() : std::nullopt;
+                   if (!level || !drop || rule->size() != 2 || !(*drop > 0)) return std::nullopt;
+                   return SlumpRule{*level, *drop};
+                 });
+  // The goal: a training episode whose return is above this reached it. MountainCar pays -0.1 a^2 a step
+  // (|a| <= 1, 999 steps) and +100 at the goal: an episode without it returns <= 0, one with it > 0.
+  std::map<std::string, double> goals = {{"MountainCarContinuous-v0", 0.0}};
+  read_env_table(t, "goal", "a number", source, goals, number);
   const toml::array* grids = t["grid"].as_array();
   const toml::array* sweeps = t["sweep"].as_array();
   if (grids && !grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
@@ -167,6 +172,7 @@ Study parse_study(const std::string& text, const std::string& source) {
     else
       arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
     if (const auto it = slump_rules.find(config.env); it != slump_rules.end()) arm.slump = it->second;
+    if (const auto it = goals.find(config.env); it != goals.end()) arm.goal_return = it->second;
     study.arms.push_back(arm);
     return study.arms.back();
   };

@@ -35,6 +35,8 @@ struct RunResult {
   double final_return = 0;          // mean of the final noise-free test episodes
   double first_success = kNever;    // training episodes until the test mean first reached the threshold
   Slumps slumps;                    // with the arm's slump rule
+  double first_goal = kNever;       // the first training episode (from 1, warm-up included) above the goal return
+  int goal_episodes = 0, episodes = 0;  // training episodes that reached the goal, of all
   long long total_steps = 0;
   double wall_seconds = 0, steps_per_second = 0;
 };
@@ -61,6 +63,21 @@ std::vector<TestPoint> test_points(const fs::path& eval_csv) {
   return points;
 }
 
+// episodes.csv: episode,total_steps,return,...: each training episode's return, in order.
+std::vector<double> training_returns(const fs::path& episodes_csv) {
+  std::ifstream in(episodes_csv);
+  std::string line;
+  std::getline(in, line);
+  std::vector<double> returns;
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string episode, steps, ret;
+    if (std::getline(row, episode, ',') && std::getline(row, steps, ',') && std::getline(row, ret, ','))
+      returns.push_back(std::stod(ret));
+  }
+  return returns;
+}
+
 double first_success_episode(const std::vector<TestPoint>& points, double threshold) {
   for (const TestPoint& p : points)
     if (p.mean >= threshold) return p.episodes;
@@ -82,6 +99,15 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   const std::vector<TestPoint> points = test_points(dir / "eval.csv");
   if (arm.success_threshold) r.first_success = first_success_episode(points, *arm.success_threshold);
   if (arm.slump) r.slumps = find_slumps(points, *arm.slump);
+  if (arm.goal_return) {
+    const std::vector<double> returns = training_returns(dir / "episodes.csv");
+    r.episodes = static_cast<int>(returns.size());
+    for (std::size_t e = 0; e < returns.size(); ++e)
+      if (returns[e] > *arm.goal_return) {
+        if (std::isinf(r.first_goal)) r.first_goal = static_cast<double>(e + 1);
+        ++r.goal_episodes;
+      }
+  }
   return r;
 }
 
@@ -294,6 +320,51 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
           "median [IQR] | runs ending in a slump |\n| --- | --- | --- | --- | --- | --- | --- |\n" +
           slump_md;
 
+  // The goal, per arm with a goal return: how many runs ever reached it in training, and when first.
+  const std::vector<std::string> goal_header = {"arm", "env", "goal_return", "finished", "reached", "reached_ci_low",
+                                                "reached_ci_high", "first_median", "first_q25", "first_q75",
+                                                "goal_episode_share", "warmup_episodes"};
+  std::vector<std::vector<std::string>> goal_rows;
+  std::string goal_md;
+  for (std::size_t a = 0; a < study.arms.size(); ++a) {
+    const StudyArm& arm = study.arms[a];
+    if (!arm.goal_return || finals[a].empty()) continue;
+    int reached = 0;
+    long long goal_episodes = 0, episodes = 0;
+    std::vector<double> firsts;
+    for (const auto& r : by_arm[a]) {
+      if (!r.finished) continue;
+      reached += !std::isinf(r.first_goal);
+      firsts.push_back(r.first_goal);
+      goal_episodes += r.goal_episodes;
+      episodes += r.episodes;
+    }
+    const int n = static_cast<int>(firsts.size());
+    const Interval ci = wilson_interval(reached, n);
+    const double f50 = median(firsts), f25 = quantile(firsts, 0.25), f75 = quantile(firsts, 0.75);
+    const double share = episodes > 0 ? static_cast<double>(goal_episodes) / static_cast<double>(episodes) : 0.0;
+    json["arms"][a]["goal"] = {{"return_above", *arm.goal_return}, {"finished", n}, {"reached", reached},
+                               {"reached_ci", {ci.low, ci.high}},
+                               {"first_episode", {{"median", episodes_json(f50)}, {"q25", episodes_json(f25)},
+                                                  {"q75", episodes_json(f75)}}},
+                               {"goal_episode_share", share}, {"warmup_episodes", arm.config.warmup_episodes}};
+    goal_rows.push_back({arm.name, arm.config.env, format_number(*arm.goal_return), std::to_string(n),
+                         std::to_string(reached), format_number(ci.low), format_number(ci.high), episodes_cell(f50),
+                         episodes_cell(f25), episodes_cell(f75), format_number(share),
+                         std::to_string(arm.config.warmup_episodes)});
+    goal_md += fmt::format("| {} | {}/{} ({:.0f}%, CI {:.0f}-{:.0f}%) | {} [{}, {}] | {:.1f}% | {} |\n", arm.name,
+                           reached, n, 100.0 * reached / n, 100 * ci.low, 100 * ci.high, episodes_text(f50),
+                           episodes_text(f25), episodes_text(f75), 100 * share, arm.config.warmup_episodes);
+  }
+  if (!goal_md.empty())
+    md += "\nThe goal in training, from each run's episodes.csv: an episode whose return is above the goal return "
+          "reached the goal (MountainCar: above 0). Runs that ever reached it, with 95% Wilson intervals; the first "
+          "such training episode, counted from 1 with the random warm-up episodes included (never: the run never "
+          "did); and the share of all training episodes that reached it:\n\n"
+          "| arm | runs that reached the goal | first episode at the goal: median [IQR] | episodes at the goal | "
+          "warm-up episodes |\n| --- | --- | --- | --- | --- |\n" +
+          goal_md;
+
   // Pairs of arms on one env that differ in one config key (the episode
   // budget aside: the report trained MountainCar Gauss for 100 episodes).
   const std::vector<std::string> cmp_header = {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b",
@@ -315,18 +386,23 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                    format_number(ci.high), std::to_string(finals[a].size()), std::to_string(finals[b].size())});
       json["comparisons"].push_back({{"env", study.arms[a].config.env}, {"arm_a", A}, {"arm_b", B},
                                      {"differs_in", keys[0]}, {"p_a_beats_b", p}, {"ci", {ci.low, ci.high}}});
-      cmp_md += fmt::format("| {} | {} | {} | {} | {:.2f} {} |\n", study.arms[a].config.env, A, B, keys[0], p,
-                            ci_text(ci, 2));
+      // Beyond seed noise: the interval leaves out 0.5, a coin flip between the two arms' seeds.
+      const char* beyond = ci.low > 0.5 ? "A" : ci.high < 0.5 ? "B" : "";
+      cmp_md += fmt::format("| {} | {} | {} | {} | {:.2f} {} | {} |\n", study.arms[a].config.env, A, B, keys[0], p,
+                            ci_text(ci, 2), beyond);
     }
   if (!cmp_md.empty())
     md += "\nP(a random run of arm A ends with a higher final test return than a random run of arm B), ties "
-          "counting half, with a 95% bootstrap interval (seeds resampled within each arm):\n\n"
-          "| env | arm A | arm B | differs in | P(A beats B) [95% CI] |\n| --- | --- | --- | --- | --- |\n" +
+          "counting half, with a 95% bootstrap interval (seeds resampled within each arm); the last column names "
+          "the better arm where the interval leaves out 0.5, a difference beyond seed noise:\n\n"
+          "| env | arm A | arm B | differs in | P(A beats B) [95% CI] | better beyond seed noise |\n"
+          "| --- | --- | --- | --- | --- | --- |\n" +
           cmp_md;
   write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows));
   write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows));
   write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows));
   write_file_atomically((out / "slumps.csv").string(), csv_text(slump_header, slump_rows));
+  write_file_atomically((out / "goal.csv").string(), csv_text(goal_header, goal_rows));
   write_file_atomically((out / "stats.json").string(), json.dump(2) + "\n");
   write_file_atomically((out / "stats.md").string(), md);
   return md;

@@ -171,6 +171,34 @@ class Study(unittest.TestCase):
         with open(os.path.join(out, "stats.md")) as f:
             self.assertIn("| Pendulum-v1_ou | reached -300, then below -400 | 2/2 | 1/2 (50%", f.read())
 
+    def test_the_goal_is_counted_from_episodes_csv(self):
+        # Hand-made training returns in place of the MountainCar runs' episodes.csv: above 0 reached the goal.
+        out = harness.tmp("goal")
+        shutil.copytree(self.out, out)
+        returns = {("ou", "seed1"): [-30, -25, 93.5, -10], ("ou", "seed2"): [95, 91, -0.5],
+                   ("gauss", "seed1"): [-3, 0], ("gauss", "seed2"): [-40]}
+        for (noise, seed), rets in returns.items():
+            with open(os.path.join(out, "runs", f"MountainCarContinuous-v0_{noise}", seed, "episodes.csv"), "w") as f:
+                f.write("episode,total_steps,return,length,eps,critic_loss,actor_loss,mean_q,updates,wall_s\n")
+                for k, ret in enumerate(rets):
+                    f.write(f"{k},{999 * (k + 1)},{ret},999,0.9,0,0,0,0,0\n")
+        harness.ddpg("study", "report", out, "--no-figures", check=True)
+        goal = {r["arm"]: r for r in rows(os.path.join(out, "goal.csv"))}
+        self.assertEqual(sorted(goal), ["MountainCarContinuous-v0_gauss", "MountainCarContinuous-v0_ou"])
+        ou = goal["MountainCarContinuous-v0_ou"]
+        # seed1 first at episode 3 (1 of 4 episodes), seed2 at episode 1 (2 of 3): first median 2, 3 of 7.
+        self.assertEqual((ou["goal_return"], ou["finished"], ou["reached"]), ("0", "2", "2"))
+        self.assertEqual((ou["first_median"], ou["first_q25"], ou["first_q75"]), ("2", "1.5", "2.5"))
+        self.assertAlmostEqual(float(ou["goal_episode_share"]), 3 / 7)
+        gauss = goal["MountainCarContinuous-v0_gauss"]
+        self.assertEqual((gauss["reached"], gauss["first_median"], gauss["goal_episode_share"]), ("0", "never", "0"))
+        with open(os.path.join(out, "stats.json")) as f:
+            arms = {a["name"]: a for a in json.load(f)["arms"]}
+        self.assertEqual(arms["MountainCarContinuous-v0_ou"]["goal"]["reached"], 2)
+        self.assertNotIn("goal", arms["Pendulum-v1_ou"])
+        with open(os.path.join(out, "stats.md")) as f:
+            self.assertIn("| MountainCarContinuous-v0_ou | 2/2 (100%", f.read())
+
     def test_a_changed_study_is_refused_naming_the_key(self):
         changed = write(harness.tmp("changed.toml"), TINY.replace("test_episodes = 1", "test_episodes = 1\ngamma = 0.99"))
         r = harness.ddpg("study", "--config", changed, "--out", self.out, "--no-figures")
@@ -330,7 +358,9 @@ class BadStudyFiles(unittest.TestCase):
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[slump]\n'Pendulum-v1' = { level = -300 }\n",
          "[slump] 'Pendulum-v1' must be { level = L, drop = D }"),
         ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[slump]\n'Pendulum-v1' = { level = -300, drop = -5 }\n",
-         "drop must be > 0"),
+         "with drop > 0"),
+        ("seeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n[goal]\n'Pendulum-v1' = 'x'\n", "[goal] 'Pendulum-v1' must be a number"),
+        ("goal = 3\nseeds = [1]\n[[grid]]\nenv = 'Pendulum-v1'\n", "'goal' must be a table of env = a number"),
     ]
 
     def test_each_bad_file_gives_one_line_and_exit_2(self):

@@ -25,6 +25,8 @@
 //   [slump]                     # the slump rule per env (statistics.h, find_slumps); defaults:
 //   "Pendulum-v1" = { level = -300, drop = 100 }   # these two; other envs: no slump statistics
 //   "MountainCarContinuous-v0" = { level = 90, drop = 90 }
+//   [goal]                      # training return above which an episode reached the goal, per env;
+//   "MountainCarContinuous-v0" = 0                 # the default (no other env has one)
 //
 // The output directory holds study.toml (a copy of the file), runs/<arm>/seed<N>/
 // (run directories), logs/, and after the runs: runs.csv, stats.csv,
@@ -49,6 +51,9 @@ struct StudyArm {
   // The study file's [slump] rule for the arm's env, else the default for Pendulum and MountainCar; none:
   // the report leaves the slump statistics out.
   std::optional<SlumpRule> slump;
+  // The study file's [goal] for the arm's env, else MountainCar's 0: a training episode whose return is
+  // above it reached the goal (the report counts the runs that ever did, and when); none: left out.
+  std::optional<double> goal_return;
   // A [[sweep]]'s arms: its base (sweep_base), or one key set to one value around the base arm `sweep_of`.
   bool sweep_base = false;
   std::string sweep_key, sweep_value, sweep_of;
