@@ -13,11 +13,16 @@ reads STUDY_DIR/stats.json and each run's episodes.csv and eval.csv, and writes
   testing_<env>.png       noise-free test return at each test point      (Fig. 6 for MountainCar)
   profile_<env>.png       performance profile: fraction of runs whose final
                           test return exceeds each value
+  sweep_<key>.png         for a [[sweep]] key: final test return (IQM, 95% bootstrap
+                          interval; each seed a dot) against the key's value, one panel per env
+  goal_<key>.png          the same for the share of runs that ever reached the goal in
+                          training (95% Wilson interval), for envs with a goal (MountainCar)
 """
 import csv
 import json
 import os
 import sys
+import tomllib
 
 import matplotlib
 
@@ -121,6 +126,95 @@ def finish(fig, ax, path, title, xlabel, ylabel):
     print(f"wrote {path}")
 
 
+def base_value(study_dir, arm, key):
+    """The value of `key` in a sweep's base arm: its first finished run's config.toml."""
+    run = next(r for r in arm["runs"] if r["finished"])
+    with open(os.path.join(study_dir, run["dir"], "config.toml"), "rb") as f:
+        value = tomllib.load(f)[key]
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def as_number(text):
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def sweep_points(study_dir, arms, key):
+    """Per base arm that `key` is swept around: [(value text, arm)], the base's own value included."""
+    by_base = {}
+    for arm in arms:
+        sweep = arm.get("sweep") or {}
+        if sweep.get("key") == key:
+            by_base.setdefault(sweep["of"], []).append((sweep["value"], arm))
+    for base_name, points in by_base.items():
+        base = next((a for a in arms if a["name"] == base_name), None)
+        if base is not None:
+            points.append((base_value(study_dir, base, key), base))
+    return by_base
+
+
+def sweep_figures(study_dir, arms, out):
+    """One figure per swept key: a panel per env, a line per base arm (ou and gauss bases, say)."""
+    keys = list(dict.fromkeys(a["sweep"]["key"] for a in arms if (a.get("sweep") or {}).get("key")))
+    for key in keys:
+        by_base = sweep_points(study_dir, arms, key)
+        envs = list(dict.fromkeys(points[0][1]["env"] for points in by_base.values()))
+        for kind in ("return", "goal"):
+            panels = [e for e in envs if kind == "return" or any("goal" in a for points in by_base.values()
+                                                                  for _, a in points if a["env"] == e)]
+            if not panels:
+                continue
+            fig, axes = plt.subplots(1, len(panels), figsize=(max(SIZE[0], 6 * len(panels)), SIZE[1]), squeeze=False)
+            for ax, env in zip(axes[0], panels):
+                on_env = [(base, points) for base, points in by_base.items() if points[0][1]["env"] == env]
+                for i, (base, points) in enumerate(on_env):
+                    numbers = [as_number(v) for v, _ in points]
+                    numeric = all(x is not None for x in numbers)
+                    order = sorted(range(len(points)), key=lambda j: numbers[j] if numeric else j)
+                    xs = [numbers[j] if numeric else j for j in order]
+                    color = COLORS[i % len(COLORS)]
+                    noise = points[0][1]["noise"]
+                    if kind == "return":
+                        ys = [points[j][1]["iqm"] for j in order]
+                        lo = [points[j][1]["iqm_ci"][0] for j in order]
+                        hi = [points[j][1]["iqm_ci"][1] for j in order]
+                        for x, j in zip(xs, order):
+                            finals = [r["final_test_return"] for r in points[j][1]["runs"] if r["finished"]]
+                            ax.scatter([x] * len(finals), finals, color=color, alpha=0.25, s=8, linewidths=0)
+                    else:
+                        goal = [points[j][1]["goal"] for j in order]
+                        ys = [g["reached"] / g["finished"] for g in goal]
+                        lo = [g["reached_ci"][0] for g in goal]
+                        hi = [g["reached_ci"][1] for g in goal]
+                    seeds = sorted({points[j][1]["finished"] for j in order})
+                    count = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
+                    ax.errorbar(xs, ys, yerr=[np.subtract(ys, lo), np.subtract(hi, ys)], color=color, marker="o",
+                                capsize=4, linewidth=1.8, label=f"{noise} noise, around {base} ({count} seeds a point)")
+                    base_x = next(x for x, j in zip(xs, order) if points[j][1]["name"] == base)
+                    ax.axvline(base_x, color=color, linestyle=":", linewidth=1)
+                    if numeric and min(xs) > 0 and max(xs) / min(xs) >= 10:
+                        ax.set_xscale("log")
+                    if not numeric:
+                        ax.set_xticks(xs, [points[j][0] for j in order])
+                ax.set_title(env)
+                ax.set_xlabel(f"{key} (dotted: the base arm's value)")
+                ax.set_ylabel("final test return: IQM, 95% bootstrap CI; dots: seeds" if kind == "return"
+                              else "share of runs that reached the goal in training (95% Wilson CI)")
+                if kind == "goal":
+                    ax.set_ylim(-0.02, 1.02)
+                ax.grid(alpha=0.3)
+                ax.legend(loc="best", fontsize=8)
+            what = "final test return" if kind == "return" else "P(reaching the goal in training)"
+            fig.suptitle(f"{what} against {key}")
+            fig.tight_layout()
+            path = os.path.join(out, f"{'sweep' if kind == 'return' else 'goal'}_{key}.png")
+            fig.savefig(path, dpi=DPI)
+            plt.close(fig)
+            print(f"wrote {path}")
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
@@ -187,6 +281,8 @@ def main():
         ax.set_ylim(-0.02, 1.02)
         finish(fig, ax, os.path.join(out, f"profile_{env}.png"), f"{env}: performance profile over seeds",
                "final test return tau", "fraction of runs with final return > tau")
+
+    sweep_figures(study_dir, arms, out)
 
 
 if __name__ == "__main__":

@@ -244,6 +244,62 @@ class Interrupt(unittest.TestCase):
                                      f"{arm} seed {seed} {name}")
 
 
+# One key at a time around a base arm; no [success_threshold], so Pendulum reports returns alone.
+SWEEP = """
+name = "sweep"
+seeds = [1, 2]
+[set]
+episodes = 2
+warmup_episodes = 1
+test_every = 1
+test_episodes = 1
+[[sweep]]
+env = "Pendulum-v1"
+tau = [0.05]
+actor_lr = [1e-4, 3e-3]
+[[sweep]]
+env = "MountainCarContinuous-v0"
+noise = "gauss"
+gauss_sigma = [0.38]
+"""
+
+
+class SweepStudy(unittest.TestCase):
+    def test_a_sweep_varies_one_key_at_a_time_and_its_figures_name_it(self):
+        out = harness.tmp("sweep")
+        harness.ddpg("study", "--config", write(harness.tmp("sweep.toml"), SWEEP), "--out", out, "-j", "2", check=True)
+        arms = {"Pendulum-v1_ou": ("tau", "0.01"), "Pendulum-v1_ou_tau-0.05": ("tau", "0.05"),
+                "Pendulum-v1_ou_actor_lr-1e-04": ("actor_lr", "1e-04"),
+                "Pendulum-v1_ou_actor_lr-0.003": ("actor_lr", "0.003"),
+                "MountainCarContinuous-v0_gauss": ("gauss_sigma", "0.2"),
+                "MountainCarContinuous-v0_gauss_gauss_sigma-0.38": ("gauss_sigma", "0.38")}
+        self.assertEqual(sorted(os.listdir(os.path.join(out, "runs"))), sorted(arms))
+        for arm, (key, value) in arms.items():
+            for seed in (1, 2):
+                with open(os.path.join(out, "runs", arm, f"seed{seed}", "config.toml")) as f:
+                    text = f.read()
+                self.assertIn(f"{key} = {value}\n", text, arm)
+                if arm != "Pendulum-v1_ou" and key != "tau" and arm.startswith("Pendulum"):
+                    self.assertIn("tau = 0.01\n", text, "a sweep point changed another key than its own")
+        with open(os.path.join(out, "stats.json")) as f:
+            stats = {a["name"]: a for a in json.load(f)["arms"]}
+        self.assertEqual(stats["Pendulum-v1_ou"]["sweep"], {"base": True})
+        self.assertEqual(stats["Pendulum-v1_ou_tau-0.05"]["sweep"],
+                         {"base": False, "key": "tau", "value": "0.05", "of": "Pendulum-v1_ou"})
+        # No threshold for Pendulum: its returns, no success rate; MountainCar keeps its own 90.
+        self.assertIsNone(stats["Pendulum-v1_ou"]["threshold"])
+        self.assertNotIn("successes", stats["Pendulum-v1_ou"])
+        self.assertEqual(stats["MountainCarContinuous-v0_gauss"]["threshold"], 90)
+        self.assertIn("goal", stats["MountainCarContinuous-v0_gauss"])
+        comparisons = {(c["arm_a"], c["arm_b"]): c["differs_in"] for c in rows(os.path.join(out, "comparisons.csv"))}
+        self.assertEqual(comparisons[("Pendulum-v1_ou", "Pendulum-v1_ou_tau-0.05")], "tau")
+        self.assertEqual(comparisons[("MountainCarContinuous-v0_gauss", "MountainCarContinuous-v0_gauss_gauss_sigma-0.38")],
+                         "gauss_sigma")
+        for name in ("sweep_tau.png", "sweep_actor_lr.png", "sweep_gauss_sigma.png", "goal_gauss_sigma.png"):
+            self.assertGreater(os.path.getsize(os.path.join(out, "figures", name)), 10000, name)
+        self.assertFalse(os.path.exists(os.path.join(out, "figures", "goal_tau.png")), "Pendulum has no goal")
+
+
 # Pendulum-v1 has no reward_threshold of its own: a study names what counts as solved.
 SOLVED = "[success_threshold]\n'Pendulum-v1' = -200\n"
 
