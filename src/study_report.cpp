@@ -35,7 +35,7 @@ struct RunResult {
   double final_return = 0;          // mean of the final noise-free test episodes
   double first_success = kNever;    // training episodes until the test mean first reached the threshold
   Slumps slumps;                    // with the arm's slump rule
-  double first_goal = kNever;       // the first training episode (from 1, warm-up included) above the goal return
+  double first_goal = kNever;       // the first episodes.csv row (from 1, after the warm-up episodes) above the goal
   int goal_episodes = 0, episodes = 0;  // training episodes that reached the goal, of all
   long long total_steps = 0;
   double wall_seconds = 0, steps_per_second = 0;
@@ -359,8 +359,8 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   if (!goal_md.empty())
     md += "\nThe goal in training, from each run's episodes.csv: an episode whose return is above the goal return "
           "reached the goal (MountainCar: above 0). Runs that ever reached it, with 95% Wilson intervals; the first "
-          "such training episode, counted from 1 with the random warm-up episodes included (never: the run never "
-          "did); and the share of all training episodes that reached it:\n\n"
+          "such training episode, counted from 1 after the random warm-up episodes, which episodes.csv does not "
+          "list (never: the run never did); and the share of all training episodes that reached it:\n\n"
           "| arm | runs that reached the goal | first episode at the goal: median [IQR] | episodes at the goal | "
           "warm-up episodes |\n| --- | --- | --- | --- | --- |\n" +
           goal_md;

@@ -57,6 +57,16 @@ class Train(unittest.TestCase):
         self.assertIn("seed = 7\n", config)
         self.assertIn("episodes = 2\n", config)
 
+    def test_the_start_line_states_the_budget_and_the_warm_up(self):
+        cases = [([], "2 episodes (+2 random warm-up episodes)"),
+                 (["--set", "total_timesteps=300", "--set", "warmup_episodes=1"], "300 env steps (the first episode random)"),
+                 (["--set", "total_timesteps=300", "--set", "warmup_episodes=0", "--set", "warmup_steps=250"],
+                  "300 env steps (the first 250 steps random)"),
+                 (["--set", "warmup_episodes=0"], "2 episodes (no random warm-up)")]
+        for i, (extra, needle) in enumerate(cases):
+            r = harness.ddpg("train", *SHORT, *extra, "--out", harness.tmp(f"start{i}"), check=True)
+            self.assertIn(f"Pendulum-v1 / report preset / ou noise / seed 1024 / {needle} on cpu", r.stdout)
+
     def test_same_seed_same_csvs(self):
         self.assertEqual(without_wall(os.path.join(self.run_a, "episodes.csv")),
                          without_wall(os.path.join(self.run_b, "episodes.csv")))

@@ -278,10 +278,16 @@ int run_train(const TrainArgs& args) {
       return 0;
     }
   } else {
-    const std::string budget =
-        config.total_timesteps > 0
-            ? fmt::format("{} env steps ({} random first)", config.total_timesteps, config.warmup_steps)
-            : fmt::format("{} episodes (+{} warm-up)", config.episodes, config.warmup_episodes);
+    // The random warm-up: whole episodes (the report's) or steps (CleanRL's), never both (validate).
+    const int w = config.warmup_episodes;
+    const std::string warmup =
+        config.warmup_steps > 0 ? fmt::format("the first {} steps random", config.warmup_steps)
+        : w == 0                ? std::string("no random warm-up")
+        : config.total_timesteps > 0 ? fmt::format("the first {} random", w == 1 ? "episode" : fmt::format("{} episodes", w))
+                                     : fmt::format("+{} random warm-up episode{}", w, w == 1 ? "" : "s");
+    const std::string budget = (config.total_timesteps > 0 ? fmt::format("{} env steps", config.total_timesteps)
+                                                           : fmt::format("{} episodes", config.episodes)) +
+                               " (" + warmup + ")";
     std::cout << fmt::format("ddpg train: {} / {} preset / {} noise / seed {} / {} on {} -> {}\n", config.env,
                              config.preset, config.noise, config.seed, budget, config.device, run_dir)
               << std::flush;
