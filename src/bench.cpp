@@ -49,6 +49,15 @@ double time_per_call(double seconds, Fn&& fn, const torch::Device& device = torc
   return elapsed / static_cast<double>(calls);
 }
 
+// One whole `ddpg train` of config in a scratch run directory, removed after: the end-to-end rows.
+TrainResult train_in_scratch_dir(const Config& config) {
+  const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
+  remove_tree(dir.string());
+  const TrainResult r = train(config, dir.string(), TrainOptions{});
+  remove_tree(dir.string());
+  return r;
+}
+
 std::atomic<long long> aten_calls{0};
 
 // ATen operator calls per call of fn: every op the dispatcher records
@@ -102,10 +111,7 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
         declined = probe.engine_reason();
         continue;
       }
-      const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
-      remove_tree(dir.string());
-      const TrainResult r = train(e, dir.string(), TrainOptions{});
-      remove_tree(dir.string());
+      const TrainResult r = train_in_scratch_dir(e);
       const std::string path = fast                       ? "CPU engine"
                                : !probe.device().is_cpu() ? "on " + probe.device().str()
                                : declined.empty()         ? "reference"
@@ -231,10 +237,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
       e.engine = path.engine;
       for (int batch : {256, 64}) {
         e.batch_size = batch;
-        const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
-        remove_tree(dir.string());
-        const TrainResult r = train(e, dir.string(), TrainOptions{});
-        remove_tree(dir.string());
+        const TrainResult r = train_in_scratch_dir(e);
         rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
                         r.steps_per_second, "steps/s",
                         fmt::format("256-64 nets, batch {}, {} episodes after warm-up, 1 update per step; {}", batch,

@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 
 #include "ddpg/envs/mountain_car_continuous.h"
+#include "ddpg/envs/mujoco_env.h"
 #include "ddpg/envs/pendulum.h"
 #include "ddpg/errors.h"
 #include "ddpg/run_files.h"
@@ -288,7 +289,7 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 }  // namespace
 
 // A MuJoCo task's frame from MuJoCo's renderer, painted into the Cairo surface; false for another env.
-bool draw_mujoco_into(cairo_t* cr, cairo_surface_t* surface, const Env& env, int width, int height) {
+bool draw_mujoco_into(cairo_surface_t* surface, const Env& env, int width, int height) {
 #ifdef DDPG_HAVE_MUJOCO_RENDER
   std::vector<std::uint8_t> rgb(static_cast<std::size_t>(width) * height * 3);
   if (!draw_mujoco(env, width, height, rgb.data())) return false;
@@ -301,12 +302,13 @@ bool draw_mujoco_into(cairo_t* cr, cairo_surface_t* surface, const Env& env, int
       reinterpret_cast<std::uint32_t*>(data + y * stride)[x] = 0xff000000u | p[0] << 16 | p[1] << 8 | p[2];
     }
   cairo_surface_mark_dirty(surface);
-  (void)cr;
   return true;
 #else
-  (void)cr, (void)surface, (void)width, (void)height;
-  if (env.spec().id.find("-v4") != std::string::npos)
+  (void)surface, (void)width, (void)height;
+#ifdef DDPG_HAVE_MUJOCO
+  if (dynamic_cast<const MujocoEnv*>(&env))
     throw Error("this ddpg draws the MuJoCo tasks only when built with OSMesa (libosmesa6-dev): " + env.spec().id);
+#endif
   return false;
 #endif
 }
@@ -322,7 +324,7 @@ Image draw_env(const Env& env, const std::vector<double>& action, const std::str
       draw_pendulum(cr, *p, action.empty() ? 0.0 : std::clamp(action[0], -2.0, 2.0), width, height);
     } else if (const auto* m = dynamic_cast<const MountainCarContinuous*>(&env)) {
       draw_mountain_car(cr, *m, width, height);
-    } else if (draw_mujoco_into(cr, cairo_get_target(cr), env, width, height)) {
+    } else if (draw_mujoco_into(cairo_get_target(cr), env, width, height)) {
       dark_background = true;
     } else {
       throw Error("no renderer for " + env.spec().id);
