@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
-#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [all]   (all: build test bench)
+#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [sweeps] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
@@ -8,6 +8,9 @@
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
 # study50: studies/report50.toml (200 runs), timed
+# sweeps:  studies/noise.toml, then studies/sensitivity.toml, on CUDA as batched groups (a sweep's lr and
+#          tau differ per agent), each given SWEEP_SECONDS (default 250): a study stopped there checkpoints
+#          every run, and the next call (the machine still warm: build-cuda/ is kept) resumes it
 # Logs and results go to $OUT (gpu_check.log, study CSVs as tarballs).
 set -uo pipefail
 OUT="${OUT:-/tmp/gpu-check}"
@@ -75,6 +78,15 @@ study() {  # name, study file
      tar -czf "$OUT/$1.tar.gz" -T -)
   ls -la "$OUT/$1.tar.gz"
 }
+sweep() {  # name, study file: into build-cuda/studies/NAME, which stays while the machine is warm
+  stamp "sweep $1 on cuda, at most ${SWEEP_SECONDS:-250} s"
+  timeout -s TERM "${SWEEP_SECONDS:-250}" $DDPG study --config "$2" --out "build-cuda/studies/$1" --device cuda \
+    --no-figures | tail -8
+  (cd build-cuda/studies && find "$1" -name "*.csv" -o -name "*.json" -o -name "*.md" -o -name "*.toml" |
+     tar -czf "$OUT/$1.tar.gz" -T -)
+  ls -la "$OUT/$1.tar.gz"
+}
 want study && study study10 studies/report.toml
 want study50 && study study50 studies/report50.toml
+want sweeps && sweep noise studies/noise.toml && sweep sensitivity studies/sensitivity.toml
 stamp done
