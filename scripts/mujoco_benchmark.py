@@ -58,9 +58,20 @@ def training_returns(d, up_to):
         return [float(r["return"]) for r in csv.DictReader(f) if int(r["total_steps"]) <= up_to]
 
 
+def test_mean_by(d, up_to):
+    """The mean noise-free test return of the run's last test point at or before env step `up_to` (a run
+    trained further than `up_to` is compared where the others ended)."""
+    points = {}
+    with open(os.path.join(d, "eval.csv")) as f:
+        for r in csv.DictReader(f):
+            if int(r["total_steps"]) <= up_to:
+                points.setdefault(int(r["total_steps"]), []).append(float(r["return"]))
+    return statistics.mean(points[max(points)]) if points else float("nan")
+
+
 def report(out, seeds, steps, paper):
     print(f"\n| task | seeds | training return, last 10 episodes by {steps:,} steps: mean +- std over seeds | per "
-          f"seed | final noise-free test (10 episodes), mean over seeds | env steps/s per run | CleanRL at 1M |")
+          f"seed | noise-free test (10 episodes) by {steps:,} steps, mean over seeds | env steps/s per run | CleanRL at 1M |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     arms = [("cleanrl", env) for env in CLEANRL_TASKS]
     if paper:
@@ -74,7 +85,7 @@ def report(out, seeds, steps, paper):
                 continue
             r = training_returns(d, steps)
             last10.append(statistics.mean(r[-10:]))
-            tests.append(s["final_test_mean"])
+            tests.append(test_mean_by(d, steps))
             rates.append(s["train_steps_per_second"])
         if not last10:
             continue
