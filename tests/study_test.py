@@ -139,6 +139,31 @@ class Study(unittest.TestCase):
         self.assertIn("8 finished already, 0 to run", r.stdout)
         self.assertEqual(os.stat(summary).st_mtime_ns, before)
 
+    def test_records_alone_give_the_same_report_and_count_as_finished(self):
+        script = os.path.join(harness.ARGS.source, "scripts", "study_records.sh")
+        records, restored = harness.tmp("tiny-records.tar.xz"), harness.tmp("tiny-restored")
+        subprocess.run(["bash", script, "save", self.out, records], check=True, capture_output=True)
+        r = subprocess.run(["bash", script, "restore", records, restored], check=True, capture_output=True, text=True)
+        self.assertIn("8 finished runs restored", r.stdout)
+        self.assertEqual(glob.glob(os.path.join(restored, "runs", "*", "*", "*.pt")), [])  # no policies, no checkpoints
+        harness.ddpg("study", "report", restored, "--no-figures", check=True)
+        harness.ddpg("study", "report", self.out, "--no-figures", check=True)
+        for name in ("stats.csv", "runs.csv", "comparisons.csv", "slumps.csv"):
+            a = rows(os.path.join(self.out, name))
+            b = rows(os.path.join(restored, name))
+            for row in a + b:
+                row.pop("dir", None)
+            self.assertEqual(a, b, name)
+        # The study, run on the restored records, trains nothing again.
+        again = harness.ddpg("study", "--config", self.spec, "--out", restored, "--no-figures", check=True)
+        self.assertIn("8 finished already, 0 to run", again.stdout)
+        # Restoring over existing runs is refused, and overwrites nothing.
+        before = os.stat(os.path.join(restored, "runs", ARMS[0], "seed1", "summary.json")).st_mtime_ns
+        bad = subprocess.run(["bash", script, "restore", records, restored], capture_output=True, text=True)
+        self.assertEqual(bad.returncode, 2)
+        self.assertIn("already holds", bad.stderr)
+        self.assertEqual(os.stat(os.path.join(restored, "runs", ARMS[0], "seed1", "summary.json")).st_mtime_ns, before)
+
     def test_report_alone_reads_the_study_directory(self):
         r = harness.ddpg("study", "report", self.out, "--no-figures", check=True)
         self.assertIn("Pendulum-v1_gauss", r.stdout)
