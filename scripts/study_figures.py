@@ -190,8 +190,12 @@ def sweep_figures(study_dir, arms, out):
                         hi = [g["reached_ci"][1] for g in goal]
                     seeds = sorted({points[j][1]["finished"] for j in order})
                     count = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
-                    ax.errorbar(xs, ys, yerr=[np.subtract(ys, lo), np.subtract(hi, ys)], color=color, marker="o",
-                                capsize=4, linewidth=1.8, label=f"{noise} noise, around {base} ({count} seeds a point)")
+                    # The interval is drawn from its own ends, not as errors around the point: a percentile
+                    # bootstrap interval need not contain the IQM (all-but-equal returns put it just outside).
+                    ax.plot(xs, ys, color=color, marker="o", linewidth=1.8,
+                            label=f"{noise} noise, around {base} ({count} seeds a point)")
+                    ax.vlines(xs, lo, hi, color=color, linewidth=1.8)
+                    ax.scatter(xs + xs, lo + hi, color=color, marker="_", s=60)
                     base_x = next(x for x, j in zip(xs, order) if points[j][1]["name"] == base)
                     ax.axvline(base_x, color=color, linestyle=":", linewidth=1)
                     if numeric and min(xs) > 0 and max(xs) / min(xs) >= 10:

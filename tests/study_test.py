@@ -10,6 +10,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 import unittest
 
@@ -323,6 +324,20 @@ class SweepStudy(unittest.TestCase):
         for name in ("sweep_tau.png", "sweep_actor_lr.png", "sweep_gauss_sigma.png", "goal_gauss_sigma.png"):
             self.assertGreater(os.path.getsize(os.path.join(out, "figures", name)), 10000, name)
         self.assertFalse(os.path.exists(os.path.join(out, "figures", "goal_tau.png")), "Pendulum has no goal")
+        # A percentile bootstrap interval may leave out its IQM (MountainCar runs that all end at -0.0 did): the
+        # sweep figure still draws it.
+        with open(os.path.join(out, "stats.json")) as f:
+            doc = json.load(f)
+        for a in doc["arms"]:
+            if a["name"] == "Pendulum-v1_ou_tau-0.05":
+                a["iqm_ci"] = [a["iqm"] + 1e-9, a["iqm"] + 2e-9]
+        with open(os.path.join(out, "stats.json"), "w") as f:
+            json.dump(doc, f)
+        os.remove(os.path.join(out, "figures", "sweep_tau.png"))
+        figures = subprocess.run([sys.executable, os.path.join(harness.ARGS.source, "scripts", "study_figures.py"), out],
+                                 capture_output=True, text=True)
+        self.assertEqual(figures.returncode, 0, figures.stderr)
+        self.assertGreater(os.path.getsize(os.path.join(out, "figures", "sweep_tau.png")), 10000)
 
 
 # Pendulum-v1 has no reward_threshold of its own: a study names what counts as solved.
