@@ -111,7 +111,8 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   return r;
 }
 
-std::string episodes_text(double e) { return std::isinf(e) ? "never" : fmt::format("{:.0f}", e); }
+// Medians and quartiles of episode counts can be halves and quarters: shown as they are, not rounded.
+std::string episodes_text(double e) { return std::isinf(e) ? "never" : fmt::format("{:g}", e); }
 std::string ci_text(const Interval& ci, int decimals) {
   return fmt::format("[{:.{}f}, {:.{}f}]", ci.low, decimals, ci.high, decimals);
 }

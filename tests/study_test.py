@@ -223,7 +223,9 @@ class Study(unittest.TestCase):
         self.assertEqual(arms["MountainCarContinuous-v0_ou"]["goal"]["reached"], 2)
         self.assertNotIn("goal", arms["Pendulum-v1_ou"])
         with open(os.path.join(out, "stats.md")) as f:
-            self.assertIn("| MountainCarContinuous-v0_ou | 2/2 (100%", f.read())
+            md = f.read()
+        self.assertIn("| MountainCarContinuous-v0_ou | 2/2 (100%", md)
+        self.assertIn("| 2 [1.5, 2.5] |", md)  # quartiles as they are, not rounded to 2 and 2
 
     def test_a_changed_study_is_refused_naming_the_key(self):
         changed = write(harness.tmp("changed.toml"), TINY.replace("test_episodes = 1", "test_episodes = 1\ngamma = 0.99"))
