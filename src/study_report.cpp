@@ -291,7 +291,8 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
     std::vector<std::string> recovery_cells(3, "");
     if (!recoveries.empty()) {
       const double m = median(recoveries), q25 = quantile(recoveries, 0.25), q75 = quantile(recoveries, 0.75);
-      recovery_md = fmt::format("{:.0f} [{:.0f}, {:.0f}] ({} recovered)", m, q25, q75, recoveries.size());
+      recovery_md = fmt::format("{} [{}, {}] ({} recovered)", episodes_text(m), episodes_text(q25), episodes_text(q75),
+                                recoveries.size());
       recovery_cells = {format_number(m), format_number(q25), format_number(q75)};
       js["recovery_episodes"] = {{"median", m}, {"q25", q25}, {"q75", q75}, {"recovered", recoveries.size()}};
     }
