@@ -25,13 +25,14 @@ case "$1" in
     ;;
   restore)
     [ -f "$2" ] || { echo "study_records.sh: no such file: $2" >&2; exit 2; }
+    listing=$(tar -tJf "$2")
     # A run already in STUDY_DIR is never overwritten by its record.
     while read -r f; do
       [ -e "$3/$f" ] && { echo "study_records.sh: $3 already holds $f; restore into an empty directory" >&2; exit 2; }
-    done < <(tar -tJf "$2")
+    done <<< "$listing"
     mkdir -p "$3"
     tar -C "$3" -xJf "$2" --keep-old-files
-    echo "study_records.sh: $(tar -tJf "$2" | grep -c summary.json) finished runs restored into $3"
+    echo "study_records.sh: $(grep -c summary.json <<< "$listing") finished runs restored into $3"
     ;;
   *) usage ;;
 esac
