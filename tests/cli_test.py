@@ -106,6 +106,7 @@ class BadInput(unittest.TestCase):
         self.expect_error(["frobnicate"], "frobnicate")
         self.expect_error(["train", "--bogus"], "--bogus")
         self.expect_error(["env", "replay", "--env", "Pendulum-v1"], "--state")
+        self.expect_error(["study", "report"], "study report", "directory")
 
     def test_config_errors_name_key_and_file(self):
         cases = [

@@ -84,7 +84,7 @@ int report(const Study& study, const std::string& out, bool figures) {
 
 int run_study_command(const StudyArgs& args) {
   if (args.report_only) {
-    if (args.out.empty()) throw UsageError("study report: give the study's directory (--out DIR)");
+    if (args.out.empty()) throw UsageError("study report: give the study's directory (ddpg study report DIR)");
     const std::string spec = (fs::path(args.out) / "study.toml").string();
     std::error_code ec;
     if (!fs::exists(spec, ec)) throw UsageError("study report: '" + args.out + "' has no study.toml (not a study directory)");
@@ -171,7 +171,9 @@ std::vector<Command> add_study_commands(CLI::App& app) {
   task->add_option("dir", args->out, "the study directory")->required();
   task->add_option("index", args->task, "the array task (SLURM_ARRAY_TASK_ID)")->required()->check(kNonNegative);
   auto* rep = study->add_subcommand("report", "statistics and figures of a study's finished runs (no training)");
-  rep->add_option("--out,dir", args->out, "the study directory")->required();
+  // One name in the help (dir, as status and run-task take it); --out stays accepted, hidden, for old scripts.
+  rep->add_option("dir", args->out, "the study directory");
+  rep->add_option("--out", args->out, "the study directory")->group("");
   rep->add_flag("--no-figures", args->no_figures, "skip the matplotlib figures");
   auto study_of = [](const std::string& dir) {
     const std::string spec = (fs::path(dir) / "study.toml").string();
