@@ -70,7 +70,8 @@ BuildInfo build_info() {
   info.blas_at_configure = DDPG_BLAS_AT_CONFIGURE;
 #ifdef DDPG_HAVE_OPENBLAS
   // The OpenBLAS this build links; Debian's LibTorch loads the same one.
-  info.blas_at_runtime = std::string("OpenBLAS ") + openblas_get_config();
+  // openblas_get_config() starts with "OpenBLAS" and names the kernel it chose for this CPU.
+  info.blas_at_runtime = openblas_get_config();
   info.blas_threads = openblas_get_num_threads();
 #else
   const std::string lib = loaded_blas_library();

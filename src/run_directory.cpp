@@ -14,7 +14,7 @@ namespace ddpg {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunSummary, env, noise, seed, episodes, total_steps,
                                                 final_test_returns, final_test_mean, final_test_std, wall_seconds,
-                                                train_steps_per_second, device, threads, best_test_mean,
+                                                train_steps_per_second, device, threads, blas, best_test_mean,
                                                 best_after_episode, best_total_steps)
 
 namespace {

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <utility>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -39,6 +40,7 @@ struct RunResult {
   int goal_episodes = 0, episodes = 0;  // training episodes that reached the goal, of all
   long long total_steps = 0;
   double wall_seconds = 0, steps_per_second = 0;
+  std::string blas;                 // summary.json's BLAS and kernel; empty where not recorded
 };
 
 // eval.csv: after_episode,total_steps,test_episode,return,length,terminated. One point per evaluation:
@@ -96,6 +98,7 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   r.total_steps = summary.total_steps;
   r.wall_seconds = summary.wall_seconds;
   r.steps_per_second = summary.train_steps_per_second;
+  r.blas = summary.blas;
   const std::vector<TestPoint> points = test_points(dir / "eval.csv");
   if (arm.success_threshold) r.first_success = first_success_episode(points, *arm.success_threshold);
   if (arm.slump) r.slumps = find_slumps(points, *arm.slump);
@@ -129,7 +132,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
 
   std::vector<std::vector<std::string>> runs_rows, stats_rows, cmp_rows;
   const std::vector<std::string> runs_header = {"arm", "env", "noise", "seed", "episodes", "finished", "final_test_return", "success",
-                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir"};
+                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir", "blas"};
   const std::vector<std::string> stats_header = {"arm", "env", "noise", "episodes", "runs", "finished", "mean", "mean_ci_low", "mean_ci_high",
                        "iqm", "iqm_ci_low", "iqm_ci_high", "median", "min", "max", "threshold", "successes",
                        "success_rate", "success_ci_low", "success_ci_high", "episodes_to_threshold_median",
@@ -173,7 +176,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                     r.finished && threshold ? (success ? "1" : "0") : "",
                     r.finished && threshold && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
                     r.finished ? std::to_string(r.total_steps) : "", r.finished ? format_number(r.wall_seconds) : "",
-                    r.finished ? format_number(r.steps_per_second) : "", r.run->dir});
+                    r.finished ? format_number(r.steps_per_second) : "", r.run->dir, r.blas});
       if (!r.finished) continue;
       finals[a].push_back(r.final_return);
       firsts.push_back(r.first_success);
@@ -400,6 +403,19 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
           "| env | arm A | arm B | differs in | P(A beats B) [95% CI] | better beyond seed noise |\n"
           "| --- | --- | --- | --- | --- | --- |\n" +
           cmp_md;
+  // A seed is the same run on two machines only where the BLAS rounds alike: say so when the runs disagree.
+  std::map<std::string, int> blas_runs;
+  for (const auto& arm_runs : by_arm)
+    for (const auto& r : arm_runs)
+      if (r.finished) ++blas_runs[r.blas.empty() ? "not recorded" : r.blas];
+  if (blas_runs.size() > 1) {
+    md += fmt::format("\nThese runs were trained with {} different BLAS builds or kernels (runs.csv, column blas), so "
+                      "one seed is not the same run across them, only another draw: ",
+                      blas_runs.size());
+    std::string sep;
+    for (const auto& [blas, n] : blas_runs) md += std::exchange(sep, "; ") + fmt::format("{} runs: {}", n, blas);
+    md += ".\n";
+  }
   write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows));
   write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows));
   write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows));

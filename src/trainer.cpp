@@ -350,6 +350,7 @@ class Run {
     RunSummary summary{config_.env, config_.noise, config_.seed, result.episodes, p_.total_steps,
                        p_.final_returns, result.final_test_mean, result.final_test_std, result.wall_seconds,
                        result.steps_per_second, device, config_.threads};
+    summary.blas = build_info().blas_at_runtime;
     if (p_.best_after_episode >= 0) {
       summary.best_test_mean = p_.best_test_mean;
       summary.best_after_episode = p_.best_after_episode;

@@ -90,6 +90,7 @@ class Study(unittest.TestCase):
                 self.assertEqual(s["env"], arm.rsplit("_", 1)[0])
                 self.assertEqual(s["noise"], arm.rsplit("_", 1)[1])
                 self.assertEqual(s["threads"], 1)
+                self.assertTrue(s["blas"], "summary.json does not say which BLAS trained the run")
                 self.assertTrue(os.path.exists(os.path.join(d, "actor.pt")))
         self.assertIn("4 arms x 2 seeds = 8 runs", self.first.stdout)
 
@@ -164,6 +165,30 @@ class Study(unittest.TestCase):
         self.assertEqual(bad.returncode, 2)
         self.assertIn("already holds", bad.stderr)
         self.assertEqual(os.stat(os.path.join(restored, "runs", ARMS[0], "seed1", "summary.json")).st_mtime_ns, before)
+
+    def test_runs_from_two_blas_kernels_are_named_in_the_report(self):
+        # One seed trains another run under another OpenBLAS kernel; a report over mixed runs must say so.
+        mixed = harness.tmp("tiny-two-blas")
+        shutil.copytree(self.out, mixed, ignore=shutil.ignore_patterns("*.pt", "checkpoints"))
+        summary = os.path.join(mixed, "runs", ARMS[0], "seed1", "summary.json")
+        with open(summary) as f:
+            s = json.load(f)
+        ours = s["blas"]
+        s["blas"] = "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell"
+        with open(summary, "w") as f:
+            json.dump(s, f)
+        harness.ddpg("study", "report", self.out, "--no-figures", check=True)
+        with open(os.path.join(self.out, "stats.md")) as f:
+            self.assertNotIn("different BLAS", f.read())
+        harness.ddpg("study", "report", mixed, "--no-figures", check=True)
+        with open(os.path.join(mixed, "stats.md")) as f:
+            md = f.read()
+        self.assertIn("2 different BLAS builds or kernels", md)
+        self.assertIn("1 runs: OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell", md)
+        self.assertIn(f"7 runs: {ours}", md)
+        blas = {(r["arm"], r["seed"]): r["blas"] for r in rows(os.path.join(mixed, "runs.csv"))}
+        self.assertEqual(blas[(ARMS[0], "1")], "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell")
+        self.assertEqual(blas[(ARMS[0], "2")], ours)
 
     def test_report_alone_reads_the_study_directory(self):
         r = harness.ddpg("study", "report", self.out, "--no-figures", check=True)
