@@ -51,6 +51,12 @@ if want unit; then
   stamp unit
   build-cuda/tests/ddpg_tests > "$OUT/unit.log" 2>&1
   grep -E "^\[  (PASSED|FAILED|SKIPPED) |OK \] (Cuda|CpuEngine|GraphedCall)|agree|differ|Failure|warning" "$OUT/unit.log" | head -60
+  # On LibTorch 2.11 (H100 host, 16 threads, 2026-12-21) the CPU group tests failed: a seed's agent in a
+  # group was not bitwise its solo run. Which of threads, MKL's own pools or its CNR mode decides it:
+  for env in "OMP_NUM_THREADS=1 MKL_NUM_THREADS=1" "MKL_CBWR=COMPATIBLE" "MKL_NUM_THREADS=1"; do
+    echo "-- BatchedDDPG.* with $env:"
+    env $env build-cuda/tests/ddpg_tests --gtest_filter='BatchedDDPG.*' 2>&1 | grep -E "^\[  (PASSED|FAILED) " | head -4
+  done
 fi
 
 if want bench; then
