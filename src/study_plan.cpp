@@ -179,6 +179,27 @@ std::string last_line_of(const std::string& path) {
   return cr == std::string::npos ? last : last.substr(cr + 1);
 }
 
+std::string blas_warning(const Plan& plan, const fs::path& out, const std::string& blas_now) {
+  int others = 0;
+  std::string other;
+  for (const auto& t : plan.tasks) {
+    if (t.state != RunState::kDone) continue;
+    try {
+      const RunSummary s = read_run_summary((out / t.run->dir).string());
+      if (s.device != "cpu" || s.blas.empty() || s.blas == blas_now) continue;  // unrecorded: cannot tell
+      ++others;
+      other = s.blas;
+    } catch (const std::exception&) {
+      // an unreadable summary is the report's to name
+    }
+  }
+  if (others == 0) return "";
+  return fmt::format("study: warning: {} finished runs were trained with another BLAS kernel ('{}') than this process "
+                     "uses ('{}'), so the runs trained now are other draws of their seeds, not the same runs; "
+                     "OPENBLAS_CORETYPE sets OpenBLAS's kernel (README, \"Determinism\")",
+                     others, other, blas_now);
+}
+
 std::string outcome(const fs::path& dir) {
   try {
     const RunSummary s = read_run_summary(dir.string());

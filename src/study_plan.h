@@ -48,5 +48,8 @@ std::string file_stem(const Study& study, const Task& t);
 std::string write_run_config(const Study& study, const Task& t, const fs::path& out, const std::string& device = "");
 std::string last_line_of(const std::string& path);
 std::string outcome(const fs::path& run_dir);
+// One warning line when finished CPU runs were trained with another BLAS kernel than this process uses
+// (OpenBLAS picks it per CPU model): the runs trained now are then other draws of their seeds. "" otherwise.
+std::string blas_warning(const Plan& plan, const fs::path& out, const std::string& blas_now);
 
 }  // namespace ddpg::study_plan

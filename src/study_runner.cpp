@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 
+#include "ddpg/build_info.h"
 #include "ddpg/errors.h"
 #include "ddpg/process.h"
 #include "ddpg/run_files.h"
@@ -75,6 +76,11 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
                                                      : fmt::format(" ({} batched groups on {})", plan.units.size(),
                                                                    options.device))
             << std::flush;
+
+  if (todo > 0 && options.device == "cpu") {
+    const std::string warning = blas_warning(plan, out, build_info().blas_at_runtime);
+    if (!warning.empty()) std::cerr << warning << "\n" << std::flush;
+  }
 
   const auto t0 = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };

@@ -190,6 +190,31 @@ class Study(unittest.TestCase):
         self.assertEqual(blas[(ARMS[0], "1")], "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell")
         self.assertEqual(blas[(ARMS[0], "2")], ours)
 
+    def test_continuing_with_another_blas_kernel_is_warned_about(self):
+        # Records made under another OpenBLAS kernel: new runs of their seeds are other draws; say so once.
+        other = harness.tmp("tiny-other-blas")
+        shutil.copytree(self.out, other, ignore=shutil.ignore_patterns("*.pt", "checkpoints"))
+        shutil.rmtree(os.path.join(other, "runs", ARMS[1], "seed1"))
+        same = harness.ddpg("study", "--config", self.spec, "--out", other, "--no-figures", check=True)
+        self.assertIn("1 to run", same.stdout)
+        self.assertNotIn("another BLAS kernel", same.stderr)  # the records' kernel is ours
+        for seed in (1, 2):
+            summary = os.path.join(other, "runs", ARMS[0], f"seed{seed}", "summary.json")
+            with open(summary) as f:
+                s = json.load(f)
+            s["blas"] = "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell"
+            with open(summary, "w") as f:
+                json.dump(s, f)
+        shutil.rmtree(os.path.join(other, "runs", ARMS[1], "seed2"))  # one run left to train
+        r = harness.ddpg("study", "--config", self.spec, "--out", other, "--no-figures", check=True)
+        self.assertIn("1 to run", r.stdout)
+        self.assertEqual(r.stderr.count("another BLAS kernel"), 1, r.stderr)
+        self.assertIn("2 finished runs were trained with another BLAS kernel "
+                      "('OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell')", r.stderr)
+        # Nothing left to train: nothing to warn about.
+        again = harness.ddpg("study", "--config", self.spec, "--out", other, "--no-figures", check=True)
+        self.assertNotIn("another BLAS kernel", again.stderr)
+
     def test_report_alone_reads_the_study_directory(self):
         r = harness.ddpg("study", "report", self.out, "--no-figures", check=True)
         self.assertIn("Pendulum-v1_gauss", r.stdout)

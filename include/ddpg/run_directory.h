@@ -31,7 +31,7 @@ struct RunSummary {
   // The BLAS build and the kernel it chose for this CPU (OpenBLAS's config string). OpenBLAS picks its
   // kernels per CPU model, and another kernel rounds the products differently: the same seed then trains
   // another run (README, "Determinism"). Empty in runs written before it was recorded.
-  std::string blas;
+  std::string blas{};
   // keep_best: the best noise-free test mean and the training episode (0-based) after which it came; -1: not kept.
   double best_test_mean = 0;
   int best_after_episode = -1;
