@@ -403,18 +403,24 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
           "| env | arm A | arm B | differs in | P(A beats B) [95% CI] | better beyond seed noise |\n"
           "| --- | --- | --- | --- | --- | --- |\n" +
           cmp_md;
-  // A seed is the same run on two machines only where the BLAS rounds alike: say so when the runs disagree.
+  // A seed is the same run on two machines only where the BLAS rounds alike: say so when the runs disagree,
+  // and how many runs do not say (trained before summary.json recorded it).
   std::map<std::string, int> blas_runs;
+  int unrecorded = 0;
   for (const auto& arm_runs : by_arm)
     for (const auto& r : arm_runs)
-      if (r.finished) ++blas_runs[r.blas.empty() ? "not recorded" : r.blas];
-  if (blas_runs.size() > 1) {
-    md += fmt::format("\nThese runs were trained with {} different BLAS builds or kernels (runs.csv, column blas), so "
-                      "one seed is not the same run across them, only another draw: ",
-                      blas_runs.size());
-    std::string sep;
-    for (const auto& [blas, n] : blas_runs) md += std::exchange(sep, "; ") + fmt::format("{} runs: {}", n, blas);
-    md += ".\n";
+      if (r.finished) r.blas.empty() ? ++unrecorded : ++blas_runs[r.blas];
+  if (blas_runs.size() > 1 || (!blas_runs.empty() && unrecorded > 0)) {
+    std::string kinds, sep;
+    for (const auto& [blas, n] : blas_runs) kinds += std::exchange(sep, "; ") + fmt::format("{} runs: {}", n, blas);
+    md += blas_runs.size() > 1
+              ? fmt::format("\nThese runs were trained with {} different BLAS builds or kernels (runs.csv, column "
+                            "blas), so one seed is not the same run across them, only another draw: {}.",
+                            blas_runs.size(), kinds)
+              : fmt::format("\nThe runs that record their BLAS (runs.csv, column blas) used one: {}.", kinds);
+    if (unrecorded > 0)
+      md += fmt::format(" {} runs do not record theirs (trained before summary.json said it).", unrecorded);
+    md += "\n";
   }
   write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows));
   write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows));

@@ -177,6 +177,12 @@ class Study(unittest.TestCase):
         s["blas"] = "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell"
         with open(summary, "w") as f:
             json.dump(s, f)
+        older = os.path.join(mixed, "runs", ARMS[1], "seed1", "summary.json")  # from before blas was recorded
+        with open(older) as f:
+            s = json.load(f)
+        del s["blas"]
+        with open(older, "w") as f:
+            json.dump(s, f)
         harness.ddpg("study", "report", self.out, "--no-figures", check=True)
         with open(os.path.join(self.out, "stats.md")) as f:
             self.assertNotIn("different BLAS", f.read())
@@ -185,7 +191,8 @@ class Study(unittest.TestCase):
             md = f.read()
         self.assertIn("2 different BLAS builds or kernels", md)
         self.assertIn("1 runs: OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell", md)
-        self.assertIn(f"7 runs: {ours}", md)
+        self.assertIn(f"6 runs: {ours}", md)
+        self.assertIn("1 runs do not record theirs", md)
         blas = {(r["arm"], r["seed"]): r["blas"] for r in rows(os.path.join(mixed, "runs.csv"))}
         self.assertEqual(blas[(ARMS[0], "1")], "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell")
         self.assertEqual(blas[(ARMS[0], "2")], ours)
