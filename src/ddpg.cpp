@@ -189,6 +189,7 @@ void DDPG::load_networks(torch::serialize::InputArchive& archive) {
     torch::serialize::InputArchive sub;
     archive.read(name, sub);
     net->load(sub);
+    net->to(device_);  // an archive read to another device hands its tensors over as they are
   }
   if (engine_) engine_->rebind();  // Module::load gave the parameters new memory
 }
@@ -217,6 +218,15 @@ void DDPG::load_state(torch::serialize::InputArchive& archive) {
     torch::serialize::InputArchive sub;
     archive.read(name, sub);
     optimizer->load(sub);
+    // Adam's moments, too, come back on the device the archive was read to (a CUDA group's
+    // checkpoint is read to CUDA, and its runs' agents pass through a CPU agent).
+    for (const auto& p : optimizer->param_groups().front().params()) {
+      auto& state = adam_state(*optimizer, p);
+      if (state.exp_avg().device() != device_) state.exp_avg(state.exp_avg().to(device_));
+      if (state.exp_avg_sq().device() != device_) state.exp_avg_sq(state.exp_avg_sq().to(device_));
+      if (state.max_exp_avg_sq().defined() && state.max_exp_avg_sq().device() != device_)
+        state.max_exp_avg_sq(state.max_exp_avg_sq().to(device_));
+    }
   }
   torch::Tensor sums;
   archive.read("update_sums", sums, /*is_buffer=*/true);

@@ -1,4 +1,7 @@
 // The CUDA path (scripts/gpu_check.sh runs these on the GPU machine; elsewhere they skip).
+#include <fstream>
+#include <iterator>
+
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
 #include <torch/torch.h>
@@ -154,6 +157,42 @@ TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
     EXPECT_EQ(e.length, 200);
   }
   EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);
+}
+
+std::string file_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// A CUDA group stopped after its checkpoints resumes (its runs' agents pass through a CPU agent while
+// the checkpoint is read to CUDA: on 2026-12-21 that refused every resume) and trains on as it
+// would have without the stop.
+TEST(Cuda, AGroupResumesFromItsCheckpointsAndTrainsOnAsWithoutTheStop) {
+  REQUIRE_CUDA();
+  const std::string root = test::temp_dir("cuda_group_resume");
+  auto group = [&](const std::string& name, int episodes) {
+    std::vector<GroupRun> runs;
+    for (std::uint64_t seed : {1, 2}) {
+      Config c = test::reference_config(seed);
+      c.engine = "auto";
+      c.device = "cuda";
+      c.episodes = episodes;
+      c.test_every = 1;
+      c.test_episodes = 2;
+      c.checkpoint_every = 1;
+      runs.push_back({c, root + "/" + name + "/seed" + std::to_string(seed)});
+    }
+    return runs;
+  };
+  train_group(group("stopped", 2), {});
+  const auto resumed = train_group(group("stopped", 3), {});
+  train_group(group("straight", 3), {});
+  for (std::size_t k = 0; k < resumed.size(); ++k) {
+    EXPECT_EQ(resumed[k].episodes, 3);
+    const std::string seed = "/seed" + std::to_string(k + 1);
+    EXPECT_EQ(file_text(root + "/stopped" + seed + "/eval.csv"), file_text(root + "/straight" + seed + "/eval.csv"))
+        << "seed " << k + 1;
+  }
 }
 
 // DDPG's reference update (engine = "reference") still runs on CUDA, eagerly: from the same start
