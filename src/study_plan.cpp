@@ -35,13 +35,19 @@ Task plan_run(const StudyRun& run, const fs::path& out) {
                          find_latest_checkpoint((dir / "checkpoints").string()).latest.has_value();
   if (!finished && !resumable) return task;  // never started, or stopped before its first checkpoint
   const Config existing = load_config_file((dir / "config.toml").string());
-  for (const auto& key : differing_keys(existing, run.config)) {
+  const std::vector<std::string> keys = differing_keys(existing, run.config);
+  bool longer = false;
+  for (const auto& key : keys) {
     if (!resume_may_change(key))
       throw UsageError(fmt::format("{}: the study now sets a different '{}' than the run was started with; "
                                    "use another --out for a changed study",
                                    dir.string(), key));
-    task.resume_sets.push_back(key + "=" + value_text(run.config, key));
+    longer = longer || key == "episodes" || key == "total_timesteps";
   }
+  // A finished run is what it is, whichever device, threads or engine trained it (a study trained on a
+  // GPU, reported on a laptop); only more episodes or steps make it unfinished.
+  if (!finished || longer)
+    for (const auto& key : keys) task.resume_sets.push_back(key + "=" + value_text(run.config, key));
   if (finished && existing.episodes > run.config.episodes)
     throw UsageError(fmt::format("{}: finished {} episodes, more than the study's {}; use another --out",
                                  dir.string(), existing.episodes, run.config.episodes));

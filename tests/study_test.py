@@ -141,6 +141,29 @@ class Study(unittest.TestCase):
         self.assertIn("8 finished already, 0 to run", r.stdout)
         self.assertEqual(os.stat(summary).st_mtime_ns, before)
 
+    def test_runs_finished_on_another_device_count_as_finished(self):
+        # A study trained on a GPU (its runs' config.toml say cuda:0, threads 16), then continued or
+        # reported on a CPU machine: the finished runs stay finished, nothing trains again.
+        moved = harness.tmp("tiny-from-gpu")
+        shutil.copytree(self.out, moved)
+        for path in glob.glob(os.path.join(moved, "runs", "*", "*", "config.toml")):
+            with open(path) as f:
+                text = f.read()
+            text = re.sub(r'^device = ".*"$', 'device = "cuda:0"', text, flags=re.M)
+            text = re.sub(r"^threads = .*$", "threads = 16", text, flags=re.M)
+            write(path, text)
+        summary = os.path.join(moved, "runs", ARMS[0], "seed1", "summary.json")
+        before = os.stat(summary).st_mtime_ns
+        r = harness.ddpg("study", "--config", self.spec, "--out", moved, "--no-figures", check=True)
+        self.assertIn("8 finished already, 0 to run", r.stdout)
+        self.assertEqual(os.stat(summary).st_mtime_ns, before)
+        # More episodes still make a finished run unfinished: it resumes, on this machine.
+        longer = write(harness.tmp("tiny-longer.toml"), TINY.replace("episodes = 2", "episodes = 3"))
+        more = harness.ddpg("study", "--config", longer, "--out", moved, "--no-figures", "-j", "2", check=True)
+        self.assertIn("0 finished already, 8 to run", more.stdout)
+        with open(os.path.join(moved, "runs", ARMS[0], "seed1", "config.toml")) as f:
+            self.assertRegex(f.read(), r'(?m)^device = "cpu"$')
+
     def test_records_alone_give_the_same_report_and_count_as_finished(self):
         script = os.path.join(harness.ARGS.source, "scripts", "study_records.sh")
         records, restored = harness.tmp("tiny-records.tar.xz"), harness.tmp("tiny-restored")
