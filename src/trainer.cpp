@@ -3,8 +3,12 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <atomic>
 #include <cmath>
+#include <exception>
 #include <filesystem>
+#include <optional>
+#include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -305,13 +309,14 @@ class Run {
   }
   bool actor_updates_now() const { return (p_.total_steps - 1) % config_.policy_frequency == 0; }
 
-  // After the update: the step's return, the next state, and the end of the episode.
-  void after_step(const StepResult& r, Agents& agents, const TrainObserver& observer) {
+  // After the update: the step's return, the next state, and the end of the episode (its record; the
+  // test and checkpoint that may follow wait in ending_ for run_group: test_due(), run_test(), end_pending()).
+  void after_step(const StepResult& r, Agents& agents) {
     p_.episode_return += r.reward;
     ++p_.episode_length;
     p_.observation.swap(s2_);
-    if (r.terminated || r.truncated) end_episode(agents, observer);
-    else if (config_.total_timesteps > 0 && budget_spent()) end_of_steps(agents, observer);
+    if (r.terminated || r.truncated) end_episode(agents);
+    else if (config_.total_timesteps > 0 && budget_spent()) end_of_steps();
   }
 
   void save_checkpoint(Agents& agents) {
@@ -363,7 +368,7 @@ class Run {
   }
 
  private:
-  void end_episode(Agents& agents, const TrainObserver& observer) {
+  void end_episode(Agents& agents) {
     p_.in_episode = false;
     const int k = training_episode();
     ++p_.episode;
@@ -380,41 +385,61 @@ class Run {
     }
     files_.record_episode(record);
     const bool last = budget_spent();
-    if (config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0)))
-      evaluate(k, agents.test_agent(index_), observer);
-    if (last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)) save_checkpoint(agents);
-    if (observer.on_episode) observer.on_episode(index_, record);
+    const bool test = config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0));
+    ending_ = Ending{record, k, test, last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)};
   }
 
   // The step budget ran out mid-episode: the final test and checkpoint; the episode stays unrecorded.
-  void end_of_steps(Agents& agents, const TrainObserver& observer) {
-    if (config_.test_episodes > 0) evaluate(training_episode() - 1, agents.test_agent(index_), observer);
-    save_checkpoint(agents);
+  void end_of_steps() { ending_ = Ending{std::nullopt, training_episode() - 1, config_.test_episodes > 0, true}; }
+
+ public:
+  bool test_due() const { return ending_ && ending_->test; }
+
+  // mu(s) without noise is tested through the TorchScript policy that actor.pt would hold (the same ops,
+  // and the same graph executor's rewrites of them, as `ddpg eval`), its clip and scaling included.
+  // Exported one run at a time: a group's agents pass through one CPU agent.
+  void export_test_policy(Agents& agents) {
+    test_policy_.emplace(Policy::of_actor(
+        agents.test_agent(index_).actor, actions_,
+        policy_metadata(config_, env_->spec(), p_.total_steps, ending_->after_episode + 1, 0.0)));
   }
 
-  void evaluate(int after_episode, DDPG& agent, const TrainObserver& observer) {
-    // mu(s) without noise, on the separate test env, from the same starts every time, through the
-    // TorchScript policy that actor.pt would hold (the same ops, and the same graph executor's
-    // rewrites of them, as `ddpg eval`), its clip and scaling included.
-    Policy exported = Policy::of_actor(agent.actor, actions_,
-                                       policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, 0.0));
+  // The test episodes, on the separate test env, from the same starts every time. They touch only this
+  // run's env, policy and files, so run_group runs the due tests of a group's runs side by side.
+  void run_test(const TrainObserver& observer) {
+    Policy& exported = *test_policy_;
     const ActionFn policy = [&](const float* s, double* env_action) { exported.act(s, env_action); };
     p_.final_returns.clear();
     for (int i = 0; i < config_.test_episodes; ++i) {
       RolloutOptions watch;
-      if (observer.watch_test_episode) watch.on_step = observer.watch_test_episode(index_, after_episode, i);
+      if (observer.watch_test_episode) watch.on_step = observer.watch_test_episode(index_, ending_->after_episode, i);
       const EpisodeResult e = rollout(*test_env_, test_episode_seed(config_.seed, i), policy, watch);
-      files_.record_test_episode(after_episode, p_.total_steps, i, e);
+      files_.record_test_episode(ending_->after_episode, p_.total_steps, i, e);
       p_.final_returns.push_back(e.total_reward);
     }
-    // keep_best: this policy is kept when its test mean beats every earlier one (the first always does).
+    test_policy_.reset();
+  }
+
+  // What follows an episode's end and its test, in order: the best policy kept, the checkpoint, the observer.
+  void end_pending(Agents& agents, const TrainObserver& observer) {
+    if (!ending_) return;
+    const Ending e = *ending_;
+    ending_.reset();
+    if (e.test) keep_if_best(e.after_episode, agents);
+    if (e.checkpoint) save_checkpoint(agents);
+    if (e.record && observer.on_episode) observer.on_episode(index_, *e.record);
+  }
+
+ private:
+  // keep_best: this policy is kept when its test mean beats every earlier one (the first always does).
+  void keep_if_best(int after_episode, Agents& agents) {
     if (!config_.keep_best || p_.final_returns.empty()) return;
     const double mean = summarize(p_.final_returns).mean;
     if (p_.best_after_episode >= 0 && !(mean > p_.best_test_mean)) return;
     p_.best_test_mean = mean;
     p_.best_after_episode = after_episode;
     p_.best_total_steps = p_.total_steps;
-    files_.save_best(agent, actions_,
+    files_.save_best(agents.test_agent(index_), actions_,
                      policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, mean));
   }
 
@@ -480,9 +505,56 @@ class Run {
   Clock::time_point t0_ = Clock::now(), session_start_ = Clock::now();
   std::int64_t steps_at_start_ = 0;
   std::string last_checkpoint_, loading_from_;
+  // An episode's end (none: the step budget ran out mid-episode) and what follows it.
+  struct Ending {
+    std::optional<EpisodeRecord> record;
+    int after_episode;
+    bool test, checkpoint;
+  };
+  std::optional<Ending> ending_;
+  std::optional<Policy> test_policy_;
   std::vector<float> s2_, mu_, a_;
   std::vector<double> env_a_, n_;
 };
+
+// The due tests of a group's runs, on up to `workers` threads: the agents do not change meanwhile, and
+// each test touches only its own run (a watched test, `ddpg train --watch`, runs alone).
+void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<int>& active, Agents& agents,
+                   const TrainObserver& observer, int workers) {
+  std::vector<Run*> due;
+  for (int k : active)
+    if (Run& run = *runs[static_cast<std::size_t>(k)]; run.test_due()) {
+      run.export_test_policy(agents);
+      due.push_back(&run);
+    }
+  const auto n = static_cast<std::size_t>(observer.watch_test_episode ? 1 : std::max(1, workers));
+  if (due.size() <= 1 || n == 1) {
+    for (Run* run : due) run->run_test(observer);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::vector<std::exception_ptr> failed(std::min(n, due.size()));
+  std::vector<std::thread> threads;
+  for (std::size_t t = 0; t < failed.size(); ++t)
+    threads.emplace_back([&, t] {
+      try {
+        for (std::size_t i; (i = next++) < due.size();) due[i]->run_test(observer);
+      } catch (...) {
+        failed[t] = std::current_exception();
+        next = due.size();  // the others stop after their current test
+      }
+    });
+  for (auto& t : threads) t.join();
+  for (const auto& e : failed)
+    if (e) std::rethrow_exception(e);
+}
+
+// Threads for a group's tests: the run's own `threads` on the CPU; on a GPU the host's cores, which
+// are otherwise idle there (a group's serial tests took most of its time on an H100 host, BENCHMARKS.md).
+int test_threads(const Config& c, const torch::Device& device) {
+  if (device.is_cpu()) return c.threads;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
 
 // Algorithm 1 for every run of a group at once: each step, the runs act (their
 // agents' mu together), step their own envs, store, and the agents that are
@@ -491,6 +563,7 @@ class Run {
 std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agents& agents, const std::string& device,
                                    const std::vector<bool>& done, const TrainOptions& options) {
   std::vector<TrainResult> results(runs.size());
+  const int workers = runs.empty() ? 1 : test_threads(runs.front()->config(), torch::Device(device));
   std::vector<int> active, acting, updating;
   auto finish = [&](int k) {
     results[static_cast<std::size_t>(k)] = runs[static_cast<std::size_t>(k)]->finish(agents, device);
@@ -533,10 +606,13 @@ std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agen
     }
     // Sample a minibatch for each; update critics, actors and targets
     if (!updating.empty()) agents.update(updating, sampling, actor_updating);
+    for (int k : active) runs[static_cast<std::size_t>(k)]->after_step(stepped[static_cast<std::size_t>(k)], agents);
+    // Test mu without noise where an episode's end asks for it; then checkpoint, and finish the runs done
+    run_due_tests(runs, active, agents, options.observer, workers);
     std::vector<int> still;
     for (int k : active) {
       Run& run = *runs[static_cast<std::size_t>(k)];
-      run.after_step(stepped[static_cast<std::size_t>(k)], agents, options.observer);
+      run.end_pending(agents, options.observer);
       if (run.complete()) finish(k);
       else still.push_back(k);
     }

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import time
 import unittest
+import zipfile
 
 import harness
 
@@ -55,6 +56,24 @@ class Group(unittest.TestCase):
 
     def test_a_seed_is_the_same_alone_and_in_a_group(self):
         same_run(self, os.path.join(self.group, "seed2"), os.path.join(self.alone, "seed2"))
+
+    def test_tests_on_several_threads_are_the_tests_on_one(self):
+        # With threads = 2 a group's due tests run side by side (two runs at a time): the same test
+        # episodes, eval.csv and policies as one after another.
+        out = harness.tmp("test-threads")
+        harness.ddpg("train", "--seeds", "1-3", *SHORT, "--set", "threads=2", "--out", out, check=True)
+        for seed in (1, 2, 3):
+            a, b = os.path.join(self.group, f"seed{seed}"), os.path.join(out, f"seed{seed}")
+            self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                             rows_without_wall(os.path.join(b, "episodes.csv")))
+            for name in ["eval.csv", "agent.pt"]:
+                self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
+            # actor.pt: the same weights and code; its metadata names the config, threads included.
+            with zipfile.ZipFile(os.path.join(a, "actor.pt")) as za, zipfile.ZipFile(os.path.join(b, "actor.pt")) as zb:
+                names = [n for n in za.namelist() if not n.endswith("metadata.json")]
+                self.assertEqual(names, [n for n in zb.namelist() if not n.endswith("metadata.json")])
+                for n in names:
+                    self.assertEqual(za.read(n), zb.read(n), n)
 
     def test_a_finished_group_resumes_to_nothing(self):
         r = harness.ddpg("train", "--resume", self.alone, check=True)
