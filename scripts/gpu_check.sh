@@ -7,7 +7,7 @@
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
-# study50: studies/report50.toml (200 runs), timed
+# study50: studies/report50.toml (200 runs), resumable as the sweeps are (SWEEP_SECONDS)
 # sweeps:  studies/noise.toml, then studies/sensitivity.toml, on CUDA as batched groups (a sweep's lr and
 #          tau differ per agent), each given SWEEP_SECONDS (default 250): a study stopped there checkpoints
 #          every run, and the next call (the machine still warm: build-cuda/ is kept) resumes it
@@ -66,13 +66,13 @@ if want bench; then
   stamp "one seed end to end, report preset, 30 episodes: cuda (graphs), then one cpu core (engine)"
   for dev in cuda cpu; do
     rm -rf /tmp/one-$dev
-    $DDPG train --device $dev --seed 1 --set episodes=30 --set test_episodes=0 --out /tmp/one-$dev | tail -1
+    $DDPG train --device $dev --seed 1 --set episodes=30 --set test_episodes=0 --out /tmp/one-$dev | grep "^done:"
   done
   stamp "K seeds as one group on cuda, report preset, 10 episodes (+2 warm-up) each"
   for k in 1 10 40 200; do
     rm -rf /tmp/group-$k
     /usr/bin/time -f "K=$k wall %e s" $DDPG train --seeds 1-$k --device cuda --set episodes=10 --set test_episodes=0 \
-      --set checkpoint_every=0 --out /tmp/group-$k | tail -1
+      --set checkpoint_every=0 --out /tmp/group-$k | grep "^done:"
   done
 fi
 
@@ -93,6 +93,7 @@ sweep() {  # name, study file: into build-cuda/studies/NAME, which stays while t
   ls -la "$OUT/$1.tar.gz"
 }
 want study && study study10 studies/report.toml
-want study50 && study study50 studies/report50.toml
+# report50 (about 20 min on one card) as a sweep: stopped after SWEEP_SECONDS, the next warm call resumes it
+want study50 && sweep report50 studies/report50.toml
 want sweeps && sweep noise studies/noise.toml && sweep sensitivity studies/sensitivity.toml
 stamp done
