@@ -222,10 +222,9 @@ void DDPG::load_state(torch::serialize::InputArchive& archive) {
     // checkpoint is read to CUDA, and its runs' agents pass through a CPU agent).
     for (const auto& p : optimizer->param_groups().front().params()) {
       auto& state = adam_state(*optimizer, p);
-      if (state.exp_avg().device() != device_) state.exp_avg(state.exp_avg().to(device_));
-      if (state.exp_avg_sq().device() != device_) state.exp_avg_sq(state.exp_avg_sq().to(device_));
-      if (state.max_exp_avg_sq().defined() && state.max_exp_avg_sq().device() != device_)
-        state.max_exp_avg_sq(state.max_exp_avg_sq().to(device_));
+      state.exp_avg(state.exp_avg().to(device_));  // to() returns the tensor itself where it already is
+      state.exp_avg_sq(state.exp_avg_sq().to(device_));
+      if (state.max_exp_avg_sq().defined()) state.max_exp_avg_sq(state.max_exp_avg_sq().to(device_));
     }
   }
   torch::Tensor sums;

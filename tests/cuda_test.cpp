@@ -1,6 +1,4 @@
 // The CUDA path (scripts/gpu_check.sh runs these on the GPU machine; elsewhere they skip).
-#include <fstream>
-#include <iterator>
 
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
@@ -12,6 +10,7 @@
 #include "ddpg/envs/registry.h"
 #include "ddpg/policy.h"
 #include "ddpg/rollout.h"
+#include "ddpg/run_files.h"
 #include "ddpg/run_directory.h"
 #include "ddpg/seeding.h"
 #include "ddpg/trainer.h"
@@ -159,11 +158,6 @@ TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
   EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);
 }
 
-std::string file_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
 // A CUDA group stopped after its checkpoints resumes (its runs' agents pass through a CPU agent while
 // the checkpoint is read to CUDA: on 2026-12-21 that refused every resume) and trains on as it
 // would have without the stop.
@@ -190,7 +184,8 @@ TEST(Cuda, AGroupResumesFromItsCheckpointsAndTrainsOnAsWithoutTheStop) {
   for (std::size_t k = 0; k < resumed.size(); ++k) {
     EXPECT_EQ(resumed[k].episodes, 3);
     const std::string seed = "/seed" + std::to_string(k + 1);
-    EXPECT_EQ(file_text(root + "/stopped" + seed + "/eval.csv"), file_text(root + "/straight" + seed + "/eval.csv"))
+    EXPECT_EQ(read_text_file(root + "/stopped" + seed + "/eval.csv"),
+              read_text_file(root + "/straight" + seed + "/eval.csv"))
         << "seed " << k + 1;
   }
 }
