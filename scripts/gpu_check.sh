@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
-#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [sweeps] [all]   (all: build test bench)
+#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [noise50] [sweeps] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
@@ -8,6 +8,7 @@
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
 # study50: studies/report50.toml (200 runs), resumable as the sweeps are (SWEEP_SECONDS)
+# noise50: studies/noise50.toml (250 MountainCar runs as one group), resumable as the sweeps are
 # sweeps:  studies/noise.toml, then studies/sensitivity.toml, on CUDA as batched groups (a sweep's lr and
 #          tau differ per agent), each given SWEEP_SECONDS (default 250): a study stopped there checkpoints
 #          every run, and the next call (the machine still warm: build-cuda/ is kept) resumes it
@@ -19,7 +20,7 @@ exec > >(tee -a "$OUT/gpu_check.log") 2>&1
 cd "$(dirname "$0")/.."
 phases=" $* "
 [ "$phases" = "  " ] && phases=" all "
-want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study* && "$1" != unit) ]]; }
+want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study* && "$1" != noise50 && "$1" != unit) ]]; }
 stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 
 mkdir -p .deps/openblas/lib
@@ -95,5 +96,6 @@ sweep() {  # name, study file: into build-cuda/studies/NAME, which stays while t
 want study && study study10 studies/report.toml
 # report50 (about 20 min on one card) as a sweep: stopped after SWEEP_SECONDS, the next warm call resumes it
 want study50 && sweep report50 studies/report50.toml
+want noise50 && sweep noise50 studies/noise50.toml
 want sweeps && sweep noise studies/noise.toml && sweep sensitivity studies/sensitivity.toml
 stamp done
