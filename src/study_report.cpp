@@ -41,6 +41,7 @@ struct RunResult {
   long long total_steps = 0;
   double wall_seconds = 0, steps_per_second = 0;
   std::string blas;                 // summary.json's BLAS and kernel; empty where not recorded
+  std::string device;               // summary.json's: on "cuda..." the BLAS served only the host side
 };
 
 // eval.csv: after_episode,total_steps,test_episode,return,length,terminated. One point per evaluation:
@@ -99,6 +100,7 @@ RunResult read_run(const StudyRun& run, const StudyArm& arm, const fs::path& out
   r.wall_seconds = summary.wall_seconds;
   r.steps_per_second = summary.train_steps_per_second;
   r.blas = summary.blas;
+  r.device = summary.device;
   const std::vector<TestPoint> points = test_points(dir / "eval.csv");
   if (arm.success_threshold) r.first_success = first_success_episode(points, *arm.success_threshold);
   if (arm.slump) r.slumps = find_slumps(points, *arm.slump);
@@ -132,7 +134,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
 
   std::vector<std::vector<std::string>> runs_rows, stats_rows, cmp_rows;
   const std::vector<std::string> runs_header = {"arm", "env", "noise", "seed", "episodes", "finished", "final_test_return", "success",
-                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir", "blas"};
+                      "first_episode_at_threshold", "total_steps", "wall_s", "train_steps_per_s", "dir", "blas", "device"};
   const std::vector<std::string> stats_header = {"arm", "env", "noise", "episodes", "runs", "finished", "mean", "mean_ci_low", "mean_ci_high",
                        "iqm", "iqm_ci_low", "iqm_ci_high", "median", "min", "max", "threshold", "successes",
                        "success_rate", "success_ci_low", "success_ci_high", "episodes_to_threshold_median",
@@ -176,7 +178,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
                     r.finished && threshold ? (success ? "1" : "0") : "",
                     r.finished && threshold && !std::isinf(r.first_success) ? format_number(r.first_success) : "",
                     r.finished ? std::to_string(r.total_steps) : "", r.finished ? format_number(r.wall_seconds) : "",
-                    r.finished ? format_number(r.steps_per_second) : "", r.run->dir, r.blas});
+                    r.finished ? format_number(r.steps_per_second) : "", r.run->dir, r.blas, r.device});
       if (!r.finished) continue;
       finals[a].push_back(r.final_return);
       firsts.push_back(r.first_success);
@@ -403,19 +405,26 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
           "| env | arm A | arm B | differs in | P(A beats B) [95% CI] | better beyond seed noise |\n"
           "| --- | --- | --- | --- | --- | --- |\n" +
           cmp_md;
-  // A seed is the same run on two machines only where the BLAS rounds alike: say so when the runs disagree,
-  // and how many runs do not say (trained before summary.json recorded it).
+  // A seed is the same run on two machines only where its arithmetic rounds alike: the same BLAS kernel on
+  // the CPU, or the GPU (where the BLAS serves only the host side). Say so when the runs disagree, and how
+  // many runs do not say (trained before summary.json recorded it).
   std::map<std::string, int> blas_runs;
   int unrecorded = 0;
   for (const auto& arm_runs : by_arm)
-    for (const auto& r : arm_runs)
-      if (r.finished) r.blas.empty() ? ++unrecorded : ++blas_runs[r.blas];
+    for (const auto& r : arm_runs) {
+      if (!r.finished) continue;
+      if (r.blas.empty())
+        ++unrecorded;
+      else
+        ++blas_runs[r.device.rfind("cuda", 0) == 0 ? "CUDA (host BLAS " + r.blas + ")" : r.blas];
+    }
   if (blas_runs.size() > 1 || (!blas_runs.empty() && unrecorded > 0)) {
     std::string kinds, sep;
     for (const auto& [blas, n] : blas_runs) kinds += std::exchange(sep, "; ") + fmt::format("{} runs: {}", n, blas);
     md += blas_runs.size() > 1
-              ? fmt::format("\nThese runs were trained with {} different BLAS builds or kernels (runs.csv, column "
-                            "blas), so one seed is not the same run across them, only another draw: {}.",
+              ? fmt::format("\nThese runs were trained with {} different devices, BLAS builds or kernels (runs.csv, "
+                            "columns device and blas), so one seed is not the same run across them, only another "
+                            "draw: {}.",
                             blas_runs.size(), kinds)
               : fmt::format("\nThe runs that record their BLAS (runs.csv, column blas) used one: {}.", kinds);
     if (unrecorded > 0)

@@ -206,19 +206,29 @@ class Study(unittest.TestCase):
         del s["blas"]
         with open(older, "w") as f:
             json.dump(s, f)
+        # A run trained on a GPU with our BLAS on its host is not our CPU runs' arithmetic either.
+        on_gpu = os.path.join(mixed, "runs", ARMS[1], "seed2", "summary.json")
+        with open(on_gpu) as f:
+            s = json.load(f)
+        s["device"] = "cuda:0"
+        with open(on_gpu, "w") as f:
+            json.dump(s, f)
         harness.ddpg("study", "report", self.out, "--no-figures", check=True)
         with open(os.path.join(self.out, "stats.md")) as f:
-            self.assertNotIn("different BLAS", f.read())
+            self.assertNotIn("different devices, BLAS", f.read())
         harness.ddpg("study", "report", mixed, "--no-figures", check=True)
         with open(os.path.join(mixed, "stats.md")) as f:
             md = f.read()
-        self.assertIn("2 different BLAS builds or kernels", md)
+        self.assertIn("3 different devices, BLAS builds or kernels", md)
         self.assertIn("1 runs: OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell", md)
-        self.assertIn(f"6 runs: {ours}", md)
+        self.assertIn(f"5 runs: {ours}", md)
+        self.assertIn(f"1 runs: CUDA (host BLAS {ours})", md)
         self.assertIn("1 runs do not record theirs", md)
-        blas = {(r["arm"], r["seed"]): r["blas"] for r in rows(os.path.join(mixed, "runs.csv"))}
-        self.assertEqual(blas[(ARMS[0], "1")], "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell")
-        self.assertEqual(blas[(ARMS[0], "2")], ours)
+        table = {(r["arm"], r["seed"]): r for r in rows(os.path.join(mixed, "runs.csv"))}
+        self.assertEqual(table[(ARMS[0], "1")]["blas"], "OpenBLAS 0.3.21 DYNAMIC_ARCH Haswell")
+        self.assertEqual(table[(ARMS[0], "2")]["blas"], ours)
+        self.assertEqual(table[(ARMS[0], "2")]["device"], "cpu")
+        self.assertEqual(table[(ARMS[1], "2")]["device"], "cuda:0")
 
     def test_continuing_with_another_blas_kernel_is_warned_about(self):
         # Records made under another OpenBLAS kernel: new runs of their seeds are other draws; say so once.
