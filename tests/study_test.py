@@ -479,6 +479,30 @@ class MujocoStudy(unittest.TestCase):
                 self.assertGreater(os.path.getsize(os.path.join(out, "figures", f"{kind}_{env}.png")), 5000)
 
 
+class ShippedStudies(unittest.TestCase):
+    # What README and REPRODUCTION.md say each file in studies/ runs: arms x seeds. A file that no longer
+    # parses, or that drifted from what the docs promise, fails here before anyone spends hours on it.
+    RUNS = {"report": (4, 10), "report50": (4, 50), "ablations": (4, 10), "slumps": (5, 30),
+            "sensitivity": (22, 20), "noise": (14, 20), "noise50": (10, 50), "mujoco": (5, 10)}
+
+    def test_each_study_file_expands_into_the_runs_its_docs_promise(self):
+        files = sorted(glob.glob(os.path.join(harness.ARGS.source, "studies", "*.toml")))
+        names = [os.path.splitext(os.path.basename(f))[0] for f in files]
+        self.assertEqual(sorted(names), sorted(self.RUNS), "a study file without an entry here, or the reverse")
+        mujoco = "HalfCheetah-v4" in harness.ddpg("env", "list", check=True).stdout
+        for name, path in zip(names, files):
+            if name == "mujoco" and not mujoco:
+                continue  # its envs are not in a build without MuJoCo
+            d = harness.tmp("shipped-" + name)
+            os.makedirs(d)
+            shutil.copy(path, os.path.join(d, "study.toml"))
+            table = harness.ddpg("study", "status", d, check=True).stdout
+            arms, seeds = self.RUNS[name]
+            rows_ = [line for line in table.splitlines() if line.startswith("| ") and "---" not in line]
+            self.assertEqual(len(rows_) - 2, arms, f"{name}: arms\n{table}")  # less the header and 'all'
+            self.assertIn(f"| all | {arms * seeds} | 0 | 0 | {arms * seeds} | 0 |", table, name)
+
+
 class BatchedStudy(unittest.TestCase):
     def test_runs_that_share_their_update_train_as_groups(self):
         spec = write(harness.tmp("batched.toml"), TINY)
