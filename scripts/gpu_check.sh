@@ -26,6 +26,12 @@ stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 mkdir -p .deps/openblas/lib
 [ -e .deps/openblas/lib/libopenblas.so.0 ] || tar -xJf .deps/openblas/openblas-libs.tar.xz -C .deps/openblas/lib
 export LD_LIBRARY_PATH="$PWD/.deps/openblas/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+# The staged OpenBLAS 0.3.21 did not know the GPU host's Xeon ("Intel(R) Xeon(R) Processor", 2026-12-22) and
+# fell back to its Prescott (SSE3) kernels for the host side; name the kernel from the CPU's flags instead.
+if [ -z "${OPENBLAS_CORETYPE:-}" ]; then
+  if grep -q -m1 avx512f /proc/cpuinfo; then export OPENBLAS_CORETYPE=SkylakeX
+  elif grep -q -m1 avx2 /proc/cpuinfo; then export OPENBLAS_CORETYPE=Haswell; fi
+fi
 export TORCH_CUDA_ARCH_LIST="9.0"
 DDPG=build-cuda/ddpg
 
