@@ -8,7 +8,7 @@
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
 # study50: studies/report50.toml (200 runs), resumable as the sweeps are (SWEEP_SECONDS)
-# noise50: studies/noise50.toml (250 MountainCar runs as one group), resumable as the sweeps are
+# noise50: studies/noise50.toml (500 MountainCar runs as batched groups), resumable as the sweeps are
 # sweeps:  studies/noise.toml, then studies/sensitivity.toml, on CUDA as batched groups (a sweep's lr and
 #          tau differ per agent), each given SWEEP_SECONDS (default 250): a study stopped there checkpoints
 #          every run, and the next call (the machine still warm: build-cuda/ is kept) resumes it
