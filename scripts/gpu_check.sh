@@ -20,7 +20,8 @@ exec > >(tee -a "$OUT/gpu_check.log") 2>&1
 cd "$(dirname "$0")/.."
 phases=" $* "
 [ "$phases" = "  " ] && phases=" all "
-want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$1" != study* && "$1" != noise50 && "$1" != unit) ]]; }
+all_phases=" build test bench "  # what `all` (and no argument) runs, as the usage line says
+want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$all_phases" == *" $1 "*) ]]; }
 stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 
 mkdir -p .deps/openblas/lib
