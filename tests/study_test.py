@@ -498,8 +498,8 @@ class ShippedStudies(unittest.TestCase):
             shutil.copy(path, os.path.join(d, "study.toml"))
             table = harness.ddpg("study", "status", d, check=True).stdout
             arms, seeds = self.RUNS[name]
-            rows_ = [line for line in table.splitlines() if line.startswith("| ") and "---" not in line]
-            self.assertEqual(len(rows_) - 2, arms, f"{name}: arms\n{table}")  # less the header and 'all'
+            lines = [line for line in table.splitlines() if line.startswith("| ") and "---" not in line]
+            self.assertEqual(len(lines) - 2, arms, f"{name}: arms\n{table}")  # less the header and 'all'
             self.assertIn(f"| all | {arms * seeds} | 0 | 0 | {arms * seeds} | 0 |", table, name)
 
 
