@@ -385,12 +385,17 @@ class Run {
     }
     files_.record_episode(record);
     const bool last = budget_spent();
-    const bool test = config_.test_episodes > 0 && (last || (config_.test_every > 0 && (k + 1) % config_.test_every == 0));
+    const bool test = last ? final_test_episodes() > 0
+                           : config_.test_episodes > 0 && config_.test_every > 0 && (k + 1) % config_.test_every == 0;
     ending_ = Ending{record, k, test, last || (config_.checkpoint_every > 0 && (k + 1) % config_.checkpoint_every == 0)};
   }
 
   // The step budget ran out mid-episode: the final test and checkpoint; the episode stays unrecorded.
-  void end_of_steps() { ending_ = Ending{std::nullopt, training_episode() - 1, config_.test_episodes > 0, true}; }
+  void end_of_steps() { ending_ = Ending{std::nullopt, training_episode() - 1, final_test_episodes() > 0, true}; }
+  // The final evaluation's episode count: final_test_episodes where set, else test_episodes.
+  int final_test_episodes() const {
+    return config_.final_test_episodes > 0 ? config_.final_test_episodes : config_.test_episodes;
+  }
 
  public:
   bool test_due() const { return ending_ && ending_->test; }
@@ -410,7 +415,8 @@ class Run {
     Policy& exported = *test_policy_;
     const ActionFn policy = [&](const float* s, double* env_action) { exported.act(s, env_action); };
     p_.final_returns.clear();
-    for (int i = 0; i < config_.test_episodes; ++i) {
+    const int episodes = budget_spent() ? final_test_episodes() : config_.test_episodes;
+    for (int i = 0; i < episodes; ++i) {
       RolloutOptions watch;
       if (observer.watch_test_episode) watch.on_step = observer.watch_test_episode(index_, ending_->after_episode, i);
       const EpisodeResult e = rollout(*test_env_, test_episode_seed(config_.seed, i), policy, watch);

@@ -29,6 +29,7 @@ struct Config {
   int warmup_steps = 0;  // > 0: the first N env steps take random actions (CleanRL's learning_starts)
   int test_episodes = 10;
   int test_every = 10;
+  int final_test_episodes = 0;  // > 0: the final evaluation's episode count (0: test_episodes)
   int checkpoint_every = 10;  // episodes; 0 = only at the end
   int keep_checkpoints = 2;
   bool keep_best = false;  // also keep the policy with the best noise-free test mean (agent_best.pt, actor_best.pt)

@@ -301,9 +301,10 @@ int run_train(const TrainArgs& args) {
                              r.total_steps, r.run_dir);
     return 128 + r.stopped_by_signal;
   }
-  const std::string test = config.test_episodes > 0
+  const int final_episodes = config.final_test_episodes > 0 ? config.final_test_episodes : config.test_episodes;
+  const std::string test = final_episodes > 0
                                ? fmt::format("final test return {:.2f} +- {:.2f} over {} episodes", r.final_test_mean,
-                                             r.final_test_std, config.test_episodes)
+                                             r.final_test_std, final_episodes)
                                : std::string("no test episodes");
   std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); {}\nrun directory: {}\n",
                            r.total_steps, r.wall_seconds, r.steps_per_second, test, r.run_dir);
