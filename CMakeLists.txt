@@ -82,32 +82,32 @@ message(STATUS "ddpg: MuJoCo tasks: ${DDPG_HAVE_MUJOCO}: ${_mujoco_why}")
 
 # ---- the DDPG library --------------------------------------------------------
 add_library(ddpg_core SHARED
-  src/build_info.cpp
-  src/config.cpp
-  src/cpu_engine.cpp
-  src/networks.cpp
-  src/replay_buffer.cpp
-  src/exploration.cpp
-  src/action_map.cpp
-  src/ddpg.cpp
-  src/batched_ddpg.cpp
-  src/cuda_graph.cpp
-  src/rollout.cpp
-  src/trainer.cpp
-  src/train_messages.cpp
-  src/group_file.cpp
-  src/policy.cpp
-  src/run_files.cpp
-  src/run_directory.cpp
-  src/process.cpp
-  src/bench.cpp
-  src/checkpoint.cpp
-  src/statistics.cpp
-  src/study.cpp
-  src/study_plan.cpp
-  src/study_runner.cpp
-  src/study_slurm.cpp
-  src/study_report.cpp)
+  src/train/build_info.cpp
+  src/base/config.cpp
+  src/agent/cpu_engine.cpp
+  src/agent/networks.cpp
+  src/train/replay_buffer.cpp
+  src/train/exploration.cpp
+  src/train/action_map.cpp
+  src/agent/ddpg.cpp
+  src/agent/batched_ddpg.cpp
+  src/agent/cuda_graph.cpp
+  src/policy/rollout.cpp
+  src/train/trainer.cpp
+  src/train/train_messages.cpp
+  src/base/group_file.cpp
+  src/policy/policy.cpp
+  src/base/run_files.cpp
+  src/train/run_directory.cpp
+  src/base/process.cpp
+  src/train/bench.cpp
+  src/train/checkpoint.cpp
+  src/base/statistics.cpp
+  src/study/study.cpp
+  src/study/study_plan.cpp
+  src/study/study_runner.cpp
+  src/study/study_slurm.cpp
+  src/study/study_report.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
@@ -134,7 +134,7 @@ if(DDPG_TORCH_CUDA)
 endif()
 # The engine's loops: `#pragma omp simd` reductions, and no errno so that
 # sqrt vectorizes; its own flags cannot share the precompiled header.
-set_source_files_properties(src/cpu_engine.cpp PROPERTIES
+set_source_files_properties(src/agent/cpu_engine.cpp PROPERTIES
   COMPILE_OPTIONS "-fopenmp-simd;-fno-math-errno"
   SKIP_PRECOMPILE_HEADERS ON)
 
@@ -179,7 +179,7 @@ if(DDPG_WITH_RENDER)
   find_package(GIF QUIET)
   if(DDPG_CAIRO_FOUND AND GIF_FOUND)
     set(DDPG_HAVE_RENDER ON)
-    target_sources(ddpg_core PRIVATE src/render.cpp)
+    target_sources(ddpg_core PRIVATE src/policy/render.cpp)
     target_link_libraries(ddpg_core PRIVATE PkgConfig::DDPG_CAIRO GIF::GIF)
     target_compile_definitions(ddpg_core PUBLIC DDPG_HAVE_RENDER=1)
   endif()
@@ -192,7 +192,7 @@ if(DDPG_HAVE_RENDER AND DDPG_HAVE_MUJOCO)
   find_library(DDPG_OSMESA_LIBRARY OSMesa)
   if(DDPG_OSMESA_INCLUDE AND DDPG_OSMESA_LIBRARY)
     set(DDPG_HAVE_MUJOCO_RENDER ON)
-    target_sources(ddpg_core PRIVATE src/mujoco_render.cpp)
+    target_sources(ddpg_core PRIVATE src/policy/mujoco_render.cpp)
     target_include_directories(ddpg_core PRIVATE ${DDPG_OSMESA_INCLUDE})
     target_link_libraries(ddpg_core PRIVATE mujoco::mujoco ${DDPG_OSMESA_LIBRARY})
     target_compile_definitions(ddpg_core PRIVATE DDPG_HAVE_MUJOCO_RENDER=1)

@@ -5,8 +5,8 @@
 
 #include <torch/torch.h>
 
-#include "ddpg/ddpg.h"
-#include "ddpg/seeding.h"
+#include "ddpg/agent/ddpg.h"
+#include "ddpg/base/seeding.h"
 
 namespace ddpg::test {
 

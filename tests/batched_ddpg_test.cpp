@@ -6,10 +6,10 @@
 #include <optional>
 #include <stdexcept>
 
-#include "ddpg/batched_ddpg.h"
-#include "ddpg/cuda_graph.h"
-#include "ddpg/ddpg.h"
-#include "ddpg/seeding.h"
+#include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/agent/cuda_graph.h"
+#include "ddpg/agent/ddpg.h"
+#include "ddpg/base/seeding.h"
 #include "agents.h"
 
 namespace ddpg {

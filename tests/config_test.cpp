@@ -2,8 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include "ddpg/config.h"
-#include "ddpg/errors.h"
+#include "ddpg/base/config.h"
+#include "ddpg/base/errors.h"
 #include "test_util.h"
 
 namespace ddpg {

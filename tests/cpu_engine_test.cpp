@@ -23,8 +23,8 @@
 #include <map>
 #include <sstream>
 
-#include "ddpg/cpu_engine.h"
-#include "ddpg/ddpg.h"
+#include "ddpg/agent/cpu_engine.h"
+#include "ddpg/agent/ddpg.h"
 #include "agents.h"
 
 namespace ddpg {

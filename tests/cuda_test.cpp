@@ -4,16 +4,16 @@
 #include <torch/cuda.h>
 #include <torch/torch.h>
 
-#include "ddpg/batched_ddpg.h"
-#include "ddpg/cuda_graph.h"
-#include "ddpg/ddpg.h"
+#include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/agent/cuda_graph.h"
+#include "ddpg/agent/ddpg.h"
 #include "ddpg/envs/registry.h"
-#include "ddpg/policy.h"
-#include "ddpg/rollout.h"
-#include "ddpg/run_directory.h"
-#include "ddpg/run_files.h"
-#include "ddpg/seeding.h"
-#include "ddpg/trainer.h"
+#include "ddpg/policy/policy.h"
+#include "ddpg/policy/rollout.h"
+#include "ddpg/train/run_directory.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/base/seeding.h"
+#include "ddpg/train/trainer.h"
 #include "agents.h"
 #include "test_util.h"
 

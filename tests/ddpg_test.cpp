@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "ddpg/ddpg.h"
+#include "ddpg/agent/ddpg.h"
 #include "agents.h"
 
 namespace ddpg {

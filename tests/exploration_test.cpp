@@ -2,8 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include "ddpg/action_map.h"
-#include "ddpg/exploration.h"
+#include "ddpg/train/action_map.h"
+#include "ddpg/train/exploration.h"
 
 namespace ddpg {
 namespace {

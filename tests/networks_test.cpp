@@ -1,8 +1,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "ddpg/config.h"
-#include "ddpg/networks.h"
+#include "ddpg/base/config.h"
+#include "ddpg/agent/networks.h"
 #include "agents.h"
 
 namespace ddpg {

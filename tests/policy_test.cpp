@@ -6,9 +6,9 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "ddpg/build_info.h"
-#include "ddpg/errors.h"
-#include "ddpg/policy.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/policy/policy.h"
 #include "agents.h"
 #include "test_util.h"
 

@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "ddpg/replay_buffer.h"
+#include "ddpg/train/replay_buffer.h"
 
 namespace ddpg {
 namespace {

@@ -3,8 +3,8 @@
 
 #include <cmath>
 
-#include "ddpg/errors.h"
-#include "ddpg/statistics.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/statistics.h"
 
 namespace ddpg {
 namespace {

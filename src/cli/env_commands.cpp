@@ -12,7 +12,7 @@
 
 #include "commands.h"
 #include "ddpg/envs/registry.h"
-#include "ddpg/errors.h"
+#include "ddpg/base/errors.h"
 
 namespace ddpg::cli {
 

@@ -8,8 +8,8 @@
 #include <fmt/format.h>
 
 #include "commands.h"
-#include "ddpg/build_info.h"
-#include "ddpg/errors.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/base/errors.h"
 
 namespace {
 

@@ -8,19 +8,19 @@
 #include <torch/torch.h>
 
 #include "commands.h"
-#include "ddpg/action_map.h"
-#include "ddpg/build_info.h"
-#include "ddpg/config.h"
-#include "ddpg/ddpg.h"
+#include "ddpg/train/action_map.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/base/config.h"
+#include "ddpg/agent/ddpg.h"
 #include "ddpg/envs/registry.h"
-#include "ddpg/errors.h"
-#include "ddpg/policy.h"
-#include "ddpg/run_files.h"
-#include "ddpg/statistics.h"
-#include "ddpg/rollout.h"
-#include "ddpg/run_directory.h"
-#include "ddpg/seeding.h"
-#include "ddpg/trainer.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/policy/policy.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/base/statistics.h"
+#include "ddpg/policy/rollout.h"
+#include "ddpg/train/run_directory.h"
+#include "ddpg/base/seeding.h"
+#include "ddpg/train/trainer.h"
 
 namespace ddpg::cli {
 namespace {

@@ -5,12 +5,12 @@
 
 #include "commands.h"
 #include "ddpg/envs/registry.h"
-#include "ddpg/errors.h"
-#include "ddpg/policy.h"
-#include "ddpg/rollout.h"
-#include "ddpg/seeding.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/policy/policy.h"
+#include "ddpg/policy/rollout.h"
+#include "ddpg/base/seeding.h"
 #ifdef DDPG_HAVE_RENDER
-#include "ddpg/render.h"
+#include "ddpg/policy/render.h"
 #endif
 
 namespace ddpg::cli {

@@ -9,10 +9,10 @@
 #include <fmt/format.h>
 
 #include "commands.h"
-#include "ddpg/build_info.h"
-#include "ddpg/errors.h"
-#include "ddpg/process.h"
-#include "ddpg/study.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/process.h"
+#include "ddpg/study/study.h"
 
 namespace ddpg::cli {
 namespace {

@@ -18,17 +18,17 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
-#include "ddpg/bench.h"
-#include "ddpg/build_info.h"
-#include "ddpg/cpu_engine.h"
-#include "ddpg/ddpg.h"
-#include "ddpg/config.h"
-#include "ddpg/errors.h"
-#include "ddpg/group_file.h"
-#include "ddpg/run_files.h"
-#include "ddpg/trainer.h"
+#include "ddpg/train/bench.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/agent/cpu_engine.h"
+#include "ddpg/agent/ddpg.h"
+#include "ddpg/base/config.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/group_file.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/train/trainer.h"
 #ifdef DDPG_HAVE_RENDER
-#include "ddpg/render.h"
+#include "ddpg/policy/render.h"
 #endif
 
 namespace ddpg::cli {

@@ -1,0 +1,81 @@
+#pragma once
+// One run directory: what a training run records as it goes, and its final
+// files. The files (trainer.h lists them) and their formats live here; the
+// trainer only hands over what happened.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ddpg/train/checkpoint.h"
+#include "ddpg/base/config.h"
+#include "ddpg/agent/ddpg.h"
+#include "ddpg/policy/rollout.h"
+#include "ddpg/base/run_files.h"
+
+namespace ddpg {
+
+class ActionMap;
+struct PolicyMetadata;
+
+// summary.json
+struct RunSummary {
+  std::string env, noise;
+  std::uint64_t seed = 0;
+  int episodes = 0;
+  std::int64_t total_steps = 0;
+  std::vector<double> final_test_returns;
+  double final_test_mean = 0, final_test_std = 0;
+  double wall_seconds = 0, train_steps_per_second = 0;
+  std::string device;
+  int threads = 1;
+  // The BLAS build and the kernel it chose for this CPU (OpenBLAS's config string). OpenBLAS picks its
+  // kernels per CPU model, and another kernel rounds the products differently: the same seed then trains
+  // another run (README, "Determinism"). Empty in runs written before it was recorded.
+  std::string blas{};
+  // keep_best: the best noise-free test mean and the training episode (0-based) after which it came; -1: not kept.
+  double best_test_mean = 0;
+  int best_after_episode = -1;
+  std::int64_t best_total_steps = 0;
+};
+// A finished run's summary.json; Error naming the file when it is missing or unreadable.
+RunSummary read_run_summary(const std::string& run_dir);
+
+// One training episode: a row of episodes.csv.
+struct EpisodeRecord {
+  int episode = 0;              // training episode, 0-based
+  std::int64_t total_steps = 0;  // env steps so far, warm-up included
+  double episode_return = 0;
+  int length = 0;
+  double eps = 0;
+  UpdateStats stats;
+  double wall_seconds = 0;  // since the run began, over all its sessions
+};
+
+class RunDirectory {
+ public:
+  // A new run in a directory made by create_run_directory(): config.toml and the CSV headers.
+  static RunDirectory create(const std::string& dir, const Config& config);
+  // An existing run; its CSVs are reopened when its checkpoint part is loaded.
+  static RunDirectory reopen(const std::string& dir);
+  // config.toml: every key of the effective config (a resume may change some).
+  void write_config(const Config& config);
+
+  void record_episode(const EpisodeRecord& r);
+  void record_test_episode(int after_episode, std::int64_t total_steps, int test_episode, const EpisodeResult& r);
+  // The CSVs' lengths; loading it cuts them back to the checkpoint's rows.
+  CheckpointPart checkpoint_part();
+  // agent.pt, actor.pt (TorchScript, policy.h) and summary.json.
+  void finish(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata, const RunSummary& summary);
+  // keep_best: agent_best.pt and actor_best.pt, the networks and policy of the best test mean so far.
+  void save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata);
+
+  std::string path(const std::string& name) const;
+  const std::string& dir() const { return dir_; }
+
+ private:
+  explicit RunDirectory(std::string dir) : dir_(std::move(dir)) {}
+  std::string dir_;
+  CsvWriter episodes_, evals_;
+};
+
+}  // namespace ddpg

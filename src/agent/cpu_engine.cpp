@@ -1,0 +1,449 @@
+// The CPU engine (cpu_engine.h): DDPG's update and acting as plain loops and
+// BLAS calls on raw float32 arrays, in the reference's order.
+//
+// Row-major throughout. For a dense layer z = x W^T + b, y = act(z), with
+// dL/dz = dz [n, out]:  dW = dz^T x [out, in],  db = column sums of dz,
+// dx = dz W [n, in]. The loops are compiled for AVX-512, AVX2 + FMA and
+// baseline x86-64 and picked at load time (GCC's target_clones); the BLAS
+// picks its own kernels.
+#include "ddpg/agent/cpu_engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+
+#include <torch/torch.h>
+
+#include "ddpg/agent/ddpg.h"
+
+#ifdef DDPG_HAVE_BLAS
+#include <cblas.h>
+#endif
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(DDPG_NO_CLONES)
+#define DDPG_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#define DDPG_CLONES_TEXT "AVX-512, AVX2 + FMA and baseline x86-64 loops, chosen at load time"
+#else
+#define DDPG_CLONES
+#define DDPG_CLONES_TEXT "loops for the compiler's default target"
+#endif
+
+namespace ddpg {
+
+std::string cpu_engine_build_description() {
+#ifdef DDPG_HAVE_BLAS
+  return std::string("cblas_sgemm from ") + DDPG_BLAS_NAME + ", " + DDPG_CLONES_TEXT;
+#else
+  return "not built: no BLAS with cblas.h was found at configure time (install libopenblas-dev)";
+#endif
+}
+
+namespace cpu {
+namespace {
+
+void resize(std::vector<float>& v, Index n) {
+  if (static_cast<Index>(v.size()) != n) v.resize(static_cast<std::size_t>(n));
+}
+
+// c [m, n] = a [m, k] (or a^T) times b [k, n] (or b^T), plus beta c; row-major.
+void gemm(bool trans_a, bool trans_b, Index m, Index n, Index k, const float* a, Index lda, const float* b, Index ldb,
+          float beta, float* c, Index ldc) {
+#ifdef DDPG_HAVE_BLAS
+  cblas_sgemm(CblasRowMajor, trans_a ? CblasTrans : CblasNoTrans, trans_b ? CblasTrans : CblasNoTrans,
+              static_cast<blasint>(m), static_cast<blasint>(n), static_cast<blasint>(k), 1.0f, a,
+              static_cast<blasint>(lda), b, static_cast<blasint>(ldb), beta, c, static_cast<blasint>(ldc));
+#else
+  // No BLAS: the same product as a plain triple loop, so that the engine's
+  // tests still run (DDPG does not use the engine in such a build).
+  for (Index i = 0; i < m; ++i)
+    for (Index j = 0; j < n; ++j) {
+      float s = 0.0f;
+      for (Index p = 0; p < k; ++p) s += (trans_a ? a[p * lda + i] : a[i * lda + p]) * (trans_b ? b[j * ldb + p] : b[p * ldb + j]);
+      c[i * ldc + j] = s + (beta == 0.0f ? 0.0f : beta * c[i * ldc + j]);
+    }
+#endif
+}
+
+DDPG_CLONES void activate(float* __restrict y, Index n, Activation a) {
+  if (a == Activation::kRelu)
+    for (Index i = 0; i < n; ++i) y[i] = y[i] > 0.0f ? y[i] : 0.0f;
+  else if (a == Activation::kTanh)
+    for (Index i = 0; i < n; ++i) y[i] = std::tanh(y[i]);
+}
+
+// dz = d act'(z), written through the activation's output h; d's rows are d_stride apart.
+DDPG_CLONES void activation_grad(const float* __restrict d, Index d_stride, const float* __restrict h,
+                                 float* __restrict dz, Index rows, Index cols, Activation a) {
+  for (Index r = 0; r < rows; ++r) {
+    const float* dr = d + r * d_stride;
+    const float* hr = h + r * cols;
+    float* out = dz + r * cols;
+    if (a == Activation::kRelu)
+      for (Index c = 0; c < cols; ++c) out[c] = hr[c] > 0.0f ? dr[c] : 0.0f;
+    else if (a == Activation::kTanh)
+      for (Index c = 0; c < cols; ++c) out[c] = dr[c] * (1.0f - hr[c] * hr[c]);
+    else
+      std::copy_n(dr, cols, out);
+  }
+}
+
+// Summed in double: a bias gradient is often a small difference of large terms,
+// and Adam magnifies its error where it is near eps (LibTorch's sum is a cascade,
+// as accurate; a float32 running sum over 256 rows was not, and showed in training).
+DDPG_CLONES void column_sums(const float* __restrict x, Index rows, Index cols, double* __restrict acc,
+                             float* __restrict out) {
+  std::fill_n(acc, cols, 0.0);
+  for (Index r = 0; r < rows; ++r) {
+    const float* xr = x + r * cols;
+    for (Index c = 0; c < cols; ++c) acc[c] += xr[c];
+  }
+  for (Index c = 0; c < cols; ++c) out[c] = static_cast<float>(acc[c]);
+}
+
+// Copies x [rows, cols] into columns [col, col + cols) of out, whose rows are out_cols wide.
+void copy_columns(const float* x, Index x_stride, Index rows, Index cols, float* out, Index out_cols, Index col) {
+  for (Index r = 0; r < rows; ++r) std::copy_n(x + r * x_stride, cols, out + r * out_cols + col);
+}
+
+DDPG_CLONES void adam_loop(float* __restrict p, const float* __restrict g, float* __restrict m, float* __restrict v,
+                           Index n, float lr_over_bc1, float one_over_sqrt_bc2, float beta1, float beta2, float eps,
+                           float weight_decay) {
+  const float c1 = 1.0f - beta1, c2 = 1.0f - beta2;
+  for (Index i = 0; i < n; ++i) {
+    const float gi = g[i] + weight_decay * p[i];
+    m[i] = beta1 * m[i] + c1 * gi;
+    v[i] = beta2 * v[i] + c2 * gi * gi;
+    p[i] -= lr_over_bc1 * m[i] / (std::sqrt(v[i]) * one_over_sqrt_bc2 + eps);
+  }
+}
+
+DDPG_CLONES void soft_update_loop(float* __restrict target, const float* __restrict source, Index n, float tau) {
+  const float keep = 1.0f - tau;
+  for (Index i = 0; i < n; ++i) target[i] = keep * target[i] + tau * source[i];
+}
+
+// y = b + x W^T for one input row, from WT = W^T [in, out]: outputs in
+// blocks held in registers, one multiply-add per output and input.
+template <long B>
+inline void dense_one_block(const float* __restrict x, const float* __restrict WT, const float* __restrict b,
+                            float* __restrict y, Index in, Index out, Index o) {
+  float acc[B];
+  for (long j = 0; j < B; ++j) acc[j] = b[o + j];
+  for (Index i = 0; i < in; ++i) {
+    const float xi = x[i];
+    const float* w = WT + i * out + o;
+    for (long j = 0; j < B; ++j) acc[j] += xi * w[j];
+  }
+  for (long j = 0; j < B; ++j) y[o + j] = acc[j];
+}
+
+DDPG_CLONES void dense_one(const float* __restrict x, const float* __restrict WT, const float* __restrict b,
+                           float* __restrict y, Index in, Index out) {
+  Index o = 0;
+  for (; o + 64 <= out; o += 64) dense_one_block<64>(x, WT, b, y, in, out, o);
+  for (; o + 8 <= out; o += 8) dense_one_block<8>(x, WT, b, y, in, out, o);
+  for (; o < out; ++o) dense_one_block<1>(x, WT, b, y, in, out, o);
+}
+
+// WT [in, out] = W [out, in]^T, in tiles that stay in cache.
+DDPG_CLONES void transpose(const float* __restrict W, float* __restrict WT, Index out, Index in) {
+  constexpr Index T = 16;
+  for (Index o0 = 0; o0 < out; o0 += T)
+    for (Index i0 = 0; i0 < in; i0 += T)
+      for (Index o = o0; o < std::min(o0 + T, out); ++o)
+        for (Index i = i0; i < std::min(i0 + T, in); ++i) WT[i * out + o] = W[o * in + i];
+}
+
+float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
+
+}  // namespace
+
+Mlp::Mlp(const LayerStack& stack, Index second_input_size, bool trained) : join(stack.second_input_layer) {
+  for (const auto& l : stack.layers) {
+    Layer layer;
+    layer.linear = l.linear;
+    layer.activation = l.activation;
+    layer.out = l.linear->weight.size(0);
+    layer.in = l.linear->weight.size(1);
+    if (trained) {
+      layer.dW.resize(static_cast<std::size_t>(layer.out * layer.in));
+      layer.db.resize(static_cast<std::size_t>(layer.out));
+    }
+    layers.push_back(std::move(layer));
+  }
+  second_size = join >= 0 ? second_input_size : 0;
+  bind();
+}
+
+void Mlp::bind() {
+  for (auto& l : layers) {
+    l.W = ptr(l.linear->weight);
+    l.b = ptr(l.linear->bias);
+  }
+  one_stale_ = true;
+}
+
+void Mlp::forward(const float* x, const float* second, Index n, Tape& t) const {
+  const std::size_t L = layers.size();
+  t.input.resize(L);
+  t.output.resize(L);
+  const float* in = x;
+  for (std::size_t l = 0; l < L; ++l) {
+    const Layer& layer = layers[l];
+    if (static_cast<int>(l) == join) {
+      const Index own = layer.in - second_size;
+      resize(t.joined, n * layer.in);
+      copy_columns(in, own, n, own, t.joined.data(), layer.in, 0);
+      copy_columns(second, second_size, n, second_size, t.joined.data(), layer.in, own);
+      in = t.joined.data();
+    }
+    t.input[l] = in;
+    resize(t.output[l], n * layer.out);
+    float* y = t.output[l].data();
+    for (Index r = 0; r < n; ++r) std::copy_n(layer.b, layer.out, y + r * layer.out);  // b, then += x W^T
+    gemm(false, true, n, layer.out, layer.in, in, layer.in, layer.W, layer.in, 1.0f, y, layer.out);
+    activate(y, n * layer.out, layer.activation);
+    in = y;
+  }
+}
+
+void Mlp::backward(const Tape& t, const float* d_out, Index n, bool weight_grads, float* d_second, Scratch& s) {
+  const int L = static_cast<int>(layers.size());
+  s.dz.resize(static_cast<std::size_t>(L));
+  s.dx.resize(static_cast<std::size_t>(L));
+  const float* d = d_out;  // dL/d(this layer's output), rows d_stride apart
+  Index d_stride = layers.back().out;
+  for (int l = L - 1; l >= 0; --l) {
+    const auto i = static_cast<std::size_t>(l);
+    Layer& layer = layers[i];
+    auto& dz = s.dz[i];
+    resize(dz, n * layer.out);
+    activation_grad(d, d_stride, t.output[i].data(), dz.data(), n, layer.out, layer.activation);
+    if (weight_grads) {
+      gemm(true, false, layer.out, layer.in, n, dz.data(), layer.out, t.input[i], layer.in, 0.0f, layer.dW.data(),
+           layer.in);
+      s.sums.resize(static_cast<std::size_t>(layer.out));
+      column_sums(dz.data(), n, layer.out, s.sums.data(), layer.db.data());
+    }
+    const bool second_here = d_second && l == join;
+    const bool more_below = l > 0 && (weight_grads || (d_second && l > join));
+    if (!second_here && !more_below) return;
+    auto& dx = s.dx[i];
+    resize(dx, n * layer.in);
+    gemm(false, false, n, layer.in, layer.out, dz.data(), layer.out, layer.W, layer.in, 0.0f, dx.data(), layer.in);
+    if (second_here)
+      copy_columns(dx.data() + (layer.in - second_size), layer.in, n, second_size, d_second, second_size, 0);
+    d = dx.data();  // its first columns are dL/d(the previous layer's output)
+    d_stride = layer.in;
+  }
+}
+
+void Mlp::forward_one(const float* x, float* y) {
+  // The weights transposed, so that outputs sit side by side in vector lanes;
+  // redone after every change: the engine's own writes (parameters_changed())
+  // and anyone else's in-place writes (the tensors' version counters).
+  const std::size_t L = layers.size();
+  one_versions_now_.clear();
+  for (const auto& l : layers) one_versions_now_.push_back(l.linear->weight._version());
+  if (one_stale_ || one_versions_now_ != one_versions_) {
+    one_wt_.resize(L);
+    for (std::size_t l = 0; l < L; ++l) {
+      resize(one_wt_[l], layers[l].in * layers[l].out);
+      transpose(layers[l].W, one_wt_[l].data(), layers[l].out, layers[l].in);
+    }
+    one_versions_ = one_versions_now_;
+    one_stale_ = false;
+  }
+  const float* in = x;
+  for (std::size_t l = 0; l < L; ++l) {
+    const Layer& layer = layers[l];
+    float* out = y;
+    if (l + 1 < L) {
+      resize(one_h_[l % 2], layer.out);
+      out = one_h_[l % 2].data();
+    }
+    dense_one(in, one_wt_[l].data(), layer.b, out, layer.in, layer.out);
+    activate(out, layer.out, layer.activation);
+    in = out;
+  }
+}
+
+void adam(float* p, const float* g, float* m, float* v, Index n, const torch::optim::AdamOptions& o, std::int64_t step) {
+  const double b1 = std::get<0>(o.betas()), b2 = std::get<1>(o.betas());
+  const double bias_correction1 = 1.0 - std::pow(b1, static_cast<double>(step));
+  const double bias_correction2 = 1.0 - std::pow(b2, static_cast<double>(step));
+  adam_loop(p, g, m, v, n, static_cast<float>(o.lr() / bias_correction1),
+            static_cast<float>(1.0 / std::sqrt(bias_correction2)), static_cast<float>(b1), static_cast<float>(b2),
+            static_cast<float>(o.eps()), static_cast<float>(o.weight_decay()));
+}
+
+void soft_update(float* target, const float* source, Index n, float tau) { soft_update_loop(target, source, n, tau); }
+
+}  // namespace cpu
+
+namespace {
+
+bool plain_cpu_float(const torch::Tensor& t) {
+  return t.defined() && t.device().is_cpu() && t.scalar_type() == torch::kFloat32 && t.is_contiguous();
+}
+
+const torch::optim::AdamOptions& adam_options(const torch::optim::Adam& optimizer) {
+  return static_cast<const torch::optim::AdamOptions&>(optimizer.param_groups().front().options());
+}
+
+}  // namespace
+
+std::string cpu_engine_unsupported(const DDPG& agent) {
+#ifndef DDPG_HAVE_BLAS
+  (void)agent;
+  return "this build has no BLAS for it (install libopenblas-dev and reconfigure)";
+#else
+  if (!agent.device().is_cpu()) return "it runs on the CPU only, and the device is " + agent.device().str();
+  if (agent.actor->spec.batch_norm) return "it does not compute batch normalization (batch_norm = true)";
+  for (const torch::nn::Module* net : {static_cast<const torch::nn::Module*>(agent.actor.get()),
+                                       static_cast<const torch::nn::Module*>(agent.critic.get()),
+                                       static_cast<const torch::nn::Module*>(agent.actor_target.get()),
+                                       static_cast<const torch::nn::Module*>(agent.critic_target.get())})
+    for (const auto& p : net->parameters())
+      if (!plain_cpu_float(p)) return "a parameter is not a contiguous float32 CPU tensor";
+  for (const auto* optimizer : {agent.actor_optimizer.get(), agent.critic_optimizer.get()}) {
+    if (optimizer->param_groups().size() != 1) return "it expects one parameter group per optimizer";
+    if (adam_options(*optimizer).amsgrad()) return "it does not compute AMSGrad";
+  }
+  return "";
+#endif
+}
+
+struct CpuEngine::Impl {
+  // A trained network's parameters with their Adam state.
+  struct Trained {
+    cpu::Mlp net;
+    torch::optim::Adam* optimizer;
+    struct Slot {
+      float *p, *g, *m, *v;
+      cpu::Index n;
+      torch::optim::AdamParamState* state;
+    };
+    std::vector<Slot> slots;
+
+    void bind() {
+      net.bind();
+      slots.clear();
+      for (auto& l : net.layers)
+        for (auto [param, p, g, n] : {std::tuple{&l.linear->weight, l.W, l.dW.data(), l.out * l.in},
+                                      std::tuple{&l.linear->bias, l.b, l.db.data(), l.out}}) {
+          auto& state = adam_state(*optimizer, *param);
+          TORCH_CHECK(plain_cpu_float(state.exp_avg()) && state.exp_avg().numel() == n &&
+                          plain_cpu_float(state.exp_avg_sq()) && state.exp_avg_sq().numel() == n,
+                      "the CPU engine: Adam's state does not match its parameter");
+          slots.push_back({p, g, state.exp_avg().data_ptr<float>(), state.exp_avg_sq().data_ptr<float>(), n, &state});
+        }
+    }
+    // optimizer.step(): Adam on each parameter, with its own step count.
+    void step() {
+      const auto& o = adam_options(*optimizer);
+      for (auto& s : slots) {
+        s.state->step(s.state->step() + 1);
+        cpu::adam(s.p, s.g, s.m, s.v, s.n, o, s.state->step());
+      }
+    }
+  };
+
+  DDPG& agent;
+  UpdateSums& sums;
+  Trained actor, critic;
+  cpu::Mlp actor_target, critic_target;
+  cpu::Mlp::Tape next_actor, next_critic, critic_tape, actor_tape, actor_critic;
+  cpu::Mlp::Scratch scratch;
+  std::vector<float> y, d_q, d_action;
+
+  Impl(DDPG& a, UpdateSums& s)
+      : agent(a),
+        sums(s),
+        actor{cpu::Mlp(a.actor->layers(), 0, true), a.actor_optimizer.get(), {}},
+        critic{cpu::Mlp(a.critic->layers(), a.action_size(), true), a.critic_optimizer.get(), {}},
+        actor_target(a.actor_target->layers(), 0, false),
+        critic_target(a.critic_target->layers(), a.action_size(), false) {
+    bind();
+  }
+
+  void bind() {
+    actor.bind();
+    critic.bind();
+    actor_target.bind();
+    critic_target.bind();
+  }
+
+  static void soft_update(cpu::Mlp& target, const cpu::Mlp& source, float tau) {
+    for (std::size_t l = 0; l < target.layers.size(); ++l) {
+      auto& t = target.layers[l];
+      const auto& s = source.layers[l];
+      cpu::soft_update(t.W, s.W, t.out * t.in, tau);
+      cpu::soft_update(t.b, s.b, t.out, tau);
+    }
+  }
+
+  void update(const Batch& b, bool update_actor) {
+    const cpu::Index n = b.states.size(0);
+    const Config& c = agent.config();
+    const float* s = b.states.data_ptr<float>();
+    const float* r = b.rewards.data_ptr<float>();
+    const float* terminal = b.terminals.data_ptr<float>();
+    y.resize(static_cast<std::size_t>(n));
+    d_q.resize(static_cast<std::size_t>(n));
+    d_action.resize(static_cast<std::size_t>(n * agent.action_size()));
+    const float inv_n = 1.0f / static_cast<float>(n);
+
+    // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1})), times (1 - terminal) when masking
+    actor_target.forward(b.next_states.data_ptr<float>(), nullptr, n, next_actor);
+    critic_target.forward(b.next_states.data_ptr<float>(), next_actor.out(), n, next_critic);
+    const float gamma = static_cast<float>(c.gamma);
+    const float* next_q = next_critic.out();
+    for (cpu::Index i = 0; i < n; ++i)
+      y[i] = r[i] + (c.mask_terminals ? gamma * (1.0f - terminal[i]) : gamma) * next_q[i];
+
+    // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
+    critic.net.forward(s, b.actions.data_ptr<float>(), n, critic_tape);
+    const float* q = critic_tape.out();
+    float loss = 0.0f, q_sum = 0.0f;
+    for (cpu::Index i = 0; i < n; ++i) {
+      const float e = q[i] - y[i];
+      loss += e * e;
+      q_sum += q[i];
+      d_q[i] = 2.0f * e * inv_n;
+    }
+    critic.net.backward(critic_tape, d_q.data(), n, /*weight_grads=*/true, nullptr, scratch);
+    critic.step();
+    *sums.critic_loss.data_ptr<float>() += loss * inv_n;
+    *sums.q.data_ptr<float>() += q_sum * inv_n;
+    ++sums.count;
+    if (!update_actor) return;  // policy_frequency: the actor and the targets wait for their step
+
+    // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s))
+    // against the just-updated critic, chaining dQ/da into the actor
+    actor.net.forward(s, nullptr, n, actor_tape);
+    critic.net.forward(s, actor_tape.out(), n, actor_critic);
+    float q_actor_sum = 0.0f;
+    for (cpu::Index i = 0; i < n; ++i) q_actor_sum += actor_critic.out()[i];
+    std::fill(d_q.begin(), d_q.end(), -inv_n);
+    critic.net.backward(actor_critic, d_q.data(), n, /*weight_grads=*/false, d_action.data(), scratch);
+    actor.net.backward(actor_tape, d_action.data(), n, /*weight_grads=*/true, nullptr, scratch);
+    actor.step();
+    actor.net.parameters_changed();
+
+    // Update the target networks
+    soft_update(actor_target, actor.net, static_cast<float>(c.tau));
+    soft_update(critic_target, critic.net, static_cast<float>(c.tau));
+
+    *sums.actor_loss.data_ptr<float>() += -q_actor_sum * inv_n;
+    ++sums.actor_count;
+  }
+};
+
+CpuEngine::CpuEngine(DDPG& agent, UpdateSums& sums) : impl_(std::make_unique<Impl>(agent, sums)) {}
+CpuEngine::~CpuEngine() = default;
+void CpuEngine::update(const Batch& batch, bool update_actor) { impl_->update(batch, update_actor); }
+void CpuEngine::act(const float* observation, float* action) { impl_->actor.net.forward_one(observation, action); }
+void CpuEngine::rebind() { impl_->bind(); }
+
+}  // namespace ddpg

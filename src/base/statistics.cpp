@@ -1,0 +1,136 @@
+#include "ddpg/base/statistics.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "ddpg/envs/random.h"
+#include "ddpg/base/errors.h"
+
+namespace ddpg {
+namespace {
+
+void require_values(const std::vector<double>& values, const char* what) {
+  if (values.empty()) throw Error(std::string(what) + " of no values");
+}
+
+// One bootstrap resample of `values` into `out`, drawn with the project's own
+// Rng (the same numbers on every machine; std::uniform_int_distribution's are
+// implementation-defined).
+void resample(const std::vector<double>& values, Rng& rng, std::vector<double>& out) {
+  out.resize(values.size());
+  for (double& v : out) v = values[rng.index(values.size())];
+}
+
+Interval percentile_interval(std::vector<double> statistics, double level) {
+  std::sort(statistics.begin(), statistics.end());
+  return {quantile(statistics, (1 - level) / 2), quantile(statistics, (1 + level) / 2)};
+}
+
+}  // namespace
+
+Summary summarize(const std::vector<double>& values) {
+  Summary s;
+  if (values.empty()) return s;
+  s.mean = mean(values);
+  double sq = 0;
+  for (double v : values) sq += (v - s.mean) * (v - s.mean);
+  s.std = std::sqrt(sq / static_cast<double>(values.size()));
+  s.min = *std::min_element(values.begin(), values.end());
+  s.max = *std::max_element(values.begin(), values.end());
+  return s;
+}
+
+double mean(const std::vector<double>& values) {
+  require_values(values, "mean");
+  double sum = 0;
+  for (double v : values) sum += v;
+  return sum / static_cast<double>(values.size());
+}
+
+double quantile(std::vector<double> values, double q) {
+  require_values(values, "quantile");
+  std::sort(values.begin(), values.end());
+  const double pos = q * static_cast<double>(values.size() - 1);
+  const auto i = static_cast<std::size_t>(std::floor(pos));
+  if (i + 1 >= values.size()) return values.back();
+  const double frac = pos - static_cast<double>(i);
+  if (frac == 0) return values[i];  // also keeps +inf from becoming nan
+  if (std::isinf(values[i + 1])) return values[i + 1];
+  return values[i] + frac * (values[i + 1] - values[i]);
+}
+
+double median(const std::vector<double>& values) { return quantile(values, 0.5); }
+
+double interquartile_mean(std::vector<double> values) {
+  require_values(values, "interquartile mean");
+  std::sort(values.begin(), values.end());
+  const std::size_t cut = values.size() / 4;
+  return mean(std::vector<double>(values.begin() + static_cast<long>(cut), values.end() - static_cast<long>(cut)));
+}
+
+Interval bootstrap_ci(const std::vector<double>& values, const Statistic& statistic, double level, int resamples,
+                      std::uint64_t seed) {
+  require_values(values, "bootstrap");
+  Rng rng(seed);
+  std::vector<double> sample, results(static_cast<std::size_t>(resamples));
+  for (double& r : results) {
+    resample(values, rng, sample);
+    r = statistic(sample);
+  }
+  return percentile_interval(std::move(results), level);
+}
+
+Interval wilson_interval(int successes, int n, double z) {
+  if (n <= 0) throw Error("success rate of no runs");
+  const double p = static_cast<double>(successes) / n, z2 = z * z;
+  const double centre = (p + z2 / (2.0 * n)) / (1 + z2 / n);
+  const double half = z / (1 + z2 / n) * std::sqrt(p * (1 - p) / n + z2 / (4.0 * n * n));
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+double probability_of_improvement(const std::vector<double>& a, const std::vector<double>& b) {
+  require_values(a, "probability of improvement");
+  require_values(b, "probability of improvement");
+  double wins = 0;
+  for (double x : a)
+    for (double y : b) wins += x > y ? 1.0 : x == y ? 0.5 : 0.0;
+  return wins / static_cast<double>(a.size() * b.size());
+}
+
+Interval probability_of_improvement_ci(const std::vector<double>& a, const std::vector<double>& b, double level,
+                                       int resamples, std::uint64_t seed) {
+  require_values(a, "probability of improvement");
+  require_values(b, "probability of improvement");
+  Rng rng(seed);
+  std::vector<double> sa, sb, results(static_cast<std::size_t>(resamples));
+  for (double& r : results) {
+    resample(a, rng, sa);
+    resample(b, rng, sb);
+    r = probability_of_improvement(sa, sb);
+  }
+  return percentile_interval(std::move(results), level);
+}
+
+Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule) {
+  Slumps s;
+  bool in_slump = false;
+  double started = 0;
+  for (const TestPoint& p : points) {
+    if (in_slump) {
+      if (p.mean >= rule.level) {
+        in_slump = false;
+        s.recoveries.push_back(p.episodes - started);
+      }
+    } else if (s.reached && p.mean < rule.level - rule.drop) {
+      in_slump = true;
+      started = p.episodes;
+      ++s.count;
+    } else if (p.mean >= rule.level) {
+      s.reached = true;
+    }
+  }
+  s.ends_in_slump = in_slump;
+  return s;
+}
+
+}  // namespace ddpg

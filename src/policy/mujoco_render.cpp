@@ -1,0 +1,109 @@
+// MuJoCo's renderer (mjv_ scene, mjr_ OpenGL) on an off-screen OSMesa context: Mesa's software
+// OpenGL, so that `ddpg render` draws the MuJoCo tasks on a machine without a display or a GPU.
+// The camera is Gymnasium's for its rgb_array frames: the model's "track" camera where it has one
+// (HalfCheetah, Hopper, Walker2d), else MuJoCo's free camera (InvertedPendulum at the model's extent).
+#include "mujoco_render.h"
+
+#include <GL/osmesa.h>
+#include <mujoco/mujoco.h>
+
+#include <algorithm>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <tuple>
+#include <vector>
+
+#include "ddpg/envs/mujoco_env.h"
+#include "ddpg/base/errors.h"
+
+namespace ddpg {
+namespace {
+
+// One context, scene and model copy per model and frame size; rendering is single-threaded.
+class Renderer {
+ public:
+  Renderer(const mjModel* model, int width, int height) : width_(width), height_(height), buffer_(width * height * 4) {
+    context_ = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 8, nullptr);
+    if (!context_) throw Error("cannot create an OSMesa (software OpenGL) context for MuJoCo's renderer");
+    if (!OSMesaMakeCurrent(context_, buffer_.data(), GL_UNSIGNED_BYTE, width_, height_)) {
+      OSMesaDestroyContext(context_);
+      throw Error("cannot make the OSMesa context current");
+    }
+    // The offscreen buffer takes its size from the model: a copy with this frame's.
+    model_ = mj_copyModel(nullptr, model);
+    model_->vis.global.offwidth = width;
+    model_->vis.global.offheight = height;
+    mjv_defaultOption(&option_);
+    mjv_defaultScene(&scene_);
+    mjr_defaultContext(&gl_);
+    mjv_makeScene(model_, &scene_, 2000);
+    mjr_makeContext(model_, &gl_, mjFONTSCALE_100);
+    mjr_setBuffer(mjFB_OFFSCREEN, &gl_);
+    mjv_defaultFreeCamera(model_, &camera_);
+    const int track = mj_name2id(model_, mjOBJ_CAMERA, "track");
+    if (track >= 0) {
+      camera_.type = mjCAMERA_FIXED;
+      camera_.fixedcamid = track;
+    } else {
+      camera_.distance = model_->stat.extent;  // InvertedPendulum's viewer_setup
+    }
+  }
+  ~Renderer() {
+    make_current();
+    mjr_freeContext(&gl_);
+    mjv_freeScene(&scene_);
+    mj_deleteModel(model_);
+    OSMesaDestroyContext(context_);
+  }
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  bool has_offscreen_buffer() const { return gl_.currentBuffer == mjFB_OFFSCREEN; }
+
+  void draw(const mjData* data, std::uint8_t* rgb) {
+    make_current();
+    mjv_updateScene(model_, const_cast<mjData*>(data), &option_, nullptr, &camera_, mjCAT_ALL, &scene_);
+    const mjrRect viewport{0, 0, width_, height_};
+    mjr_render(viewport, &scene_, &gl_);
+    std::vector<std::uint8_t> bottom_up(static_cast<std::size_t>(width_) * height_ * 3);
+    mjr_readPixels(bottom_up.data(), nullptr, viewport, &gl_);
+    const std::size_t row = static_cast<std::size_t>(width_) * 3;
+    for (int y = 0; y < height_; ++y)  // OpenGL's rows start at the bottom
+      std::copy_n(bottom_up.data() + static_cast<std::size_t>(height_ - 1 - y) * row, row, rgb + y * row);
+  }
+
+ private:
+  void make_current() {
+    if (!OSMesaMakeCurrent(context_, buffer_.data(), GL_UNSIGNED_BYTE, width_, height_))
+      throw Error("cannot make the OSMesa context current");
+  }
+  int width_, height_;
+  std::vector<unsigned char> buffer_;
+  OSMesaContext context_ = nullptr;
+  mjModel* model_ = nullptr;
+  mjvScene scene_{};
+  mjvCamera camera_{};
+  mjvOption option_{};
+  mjrContext gl_{};
+};
+
+}  // namespace
+
+bool draw_mujoco(const Env& env, int width, int height, std::uint8_t* rgb) {
+  const auto* m = dynamic_cast<const MujocoEnv*>(&env);
+  if (!m) return false;
+  // Keyed by the task's id: every env of one id loads the same model file.
+  static std::map<std::tuple<std::string, int, int>, std::unique_ptr<Renderer>> renderers;
+  auto& r = renderers[{env.spec().id, width, height}];
+  if (!r) {
+    auto made = std::make_unique<Renderer>(m->model(), width, height);
+    if (!made->has_offscreen_buffer()) throw Error("MuJoCo's renderer has no offscreen buffer on this OpenGL");
+    r = std::move(made);
+  }
+  r->draw(m->data(), rgb);
+  return true;
+}
+
+}  // namespace ddpg

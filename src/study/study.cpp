@@ -1,0 +1,297 @@
+// `ddpg study`: parsing a study file into its arms and runs. Running them is
+// study_runner.cpp's; the statistics are study_report.cpp's.
+#include "ddpg/study/study.h"
+
+
+#include <filesystem>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "ddpg/envs/registry.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/run_files.h"
+
+namespace ddpg {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string toml_text(const toml::table& t) {
+  std::ostringstream os;
+  os << toml::toml_formatter{t};
+  return os.str();
+}
+
+// An axis value as part of a directory name: true, 0.99, ou, 256-64.
+std::string label(const toml::node& value) {
+  std::string s;
+  if (const auto* str = value.as_string()) {
+    s = str->get();
+  } else {
+    toml::table t;
+    t.insert("v", value);
+    s = toml_text(t).substr(4);  // drop "v = "
+  }
+  std::string out;
+  for (char c : s) {
+    if (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_') out += c;
+    else if ((c == ',' || c == ' ') && !out.empty() && out.back() != '-') out += '-';
+  }
+  if (!out.empty() && out.back() == '-') out.pop_back();  // "[ 8, 4 ]" -> 8-4
+  return out;
+}
+
+// The values of one grid key: an array lists them, anything else is one value,
+// and so is a list of integers for a list-valued key (actor_hidden = [256, 64];
+// [[256, 64], [400, 300]] is an axis of two).
+std::vector<const toml::node*> axis_values(const std::string& key, const toml::node& node, const std::string& where) {
+  std::vector<const toml::node*> values;
+  const auto* arr = node.as_array();
+  if (arr && !(is_list_key(key) && arr->is_homogeneous<std::int64_t>())) {
+    for (const auto& v : *arr) values.push_back(&v);
+    if (values.empty()) throw UsageError(where + " is an empty list");
+  } else {
+    values.push_back(&node);
+  }
+  return values;
+}
+
+// A per-env table of a study file ([success_threshold], [slump], [goal]): every key an environment
+// this build has, every value read into `into` by read(node) (nullopt: not of the table's shape).
+template <typename T, typename Read>
+void read_env_table(const toml::table& t, const std::string& name, const std::string& shape,
+                    const std::string& source, std::map<std::string, T>& into, Read read) {
+  if (!t.contains(name)) return;
+  const toml::table* table = t[name].as_table();
+  if (!table) throw UsageError(fmt::format("{}: '{}' must be a table of env = {}", source, name, shape));
+  for (const auto& [key, node] : *table) {
+    const std::string env(key.str());
+    if (!is_registered_env(env))
+      throw UsageError(fmt::format("{}: [{}] names an unknown environment '{}'", source, name, env));
+    const std::optional<T> value = read(node);
+    if (!value) throw UsageError(fmt::format("{}: [{}] '{}' must be {}", source, name, env, shape));
+    into[env] = *value;
+  }
+}
+
+}  // namespace
+
+Study parse_study(const std::string& text, const std::string& source) {
+  toml::table t;
+  try {
+    t = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw UsageError(fmt::format("{} line {}: {}", source, e.source().begin.line, e.description()));
+  }
+  for (const auto& [key, node] : t) {
+    const std::string k(key.str());
+    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
+        k != "slump" && k != "goal")
+      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
+                                   "[success_threshold], [slump] and [goal])",
+                                   source, k));
+  }
+  Study study;
+  study.text = text;
+  study.name = t["name"].value_or(std::string("study"));
+  if (study.name.empty() || study.name.find('/') != std::string::npos)
+    throw UsageError(source + ": key 'name' must be a non-empty name without '/'");
+
+  const toml::array* seeds = t["seeds"].as_array();
+  if (!seeds || seeds->empty()) throw UsageError(source + ": key 'seeds' must be a non-empty list of integers");
+  std::set<std::uint64_t> seen;
+  for (const auto& s : *seeds) {
+    const auto v = s.value<std::int64_t>();
+    if (!s.is_integer() || !v || *v < 0) throw UsageError(source + ": key 'seeds' must list non-negative integers");
+    if (!seen.insert(static_cast<std::uint64_t>(*v)).second)
+      throw UsageError(fmt::format("{}: key 'seeds' lists {} twice", source, *v));
+    study.seeds.push_back(static_cast<std::uint64_t>(*v));
+  }
+
+  toml::table common;
+  if (t.contains("set")) {
+    if (!t["set"].is_table()) throw UsageError(source + ": 'set' must be a table of config keys");
+    common = *t["set"].as_table();
+    if (common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
+  }
+  std::map<std::string, double> thresholds;  // env -> final test return counted as solved
+  const auto number = [](const toml::node& n) { return n.is_number() ? n.value<double>() : std::nullopt; };
+  read_env_table(t, "success_threshold", "a number", source, thresholds, number);
+  // Slumps: a test mean below level - drop after once reaching level (REPRODUCTION.md, "Slumps").
+  // Pendulum: a swing-up policy scores about -150 to -260 here, a slumped one below -400. MountainCar:
+  // 90 is reaching the goal in every test episode, below 0 is reaching it in none.
+  std::map<std::string, SlumpRule> slump_rules = {{"Pendulum-v1", {-300, 100}},
+                                                  {"MountainCarContinuous-v0", {90, 90}}};
+  read_env_table(t, "slump", "{ level = L, drop = D } with drop > 0", source, slump_rules,
+                 [](const toml::node& n) -> std::optional<SlumpRule> {
+                   const toml::table* rule = n.as_table();
+                   const auto level = rule ? (*rule)["level"].value<double>() : std::nullopt;
+                   const auto drop = rule ? (*rule)["drop"].value<double>() : std::nullopt;
+                   if (!level || !drop || rule->size() != 2 || !(*drop > 0)) return std::nullopt;
+                   return SlumpRule{*level, *drop};
+                 });
+  // The goal: a training episode whose return is above this reached it. MountainCar pays -0.1 a^2 a step
+  // (|a| <= 1, 999 steps) and +100 at the goal: an episode without it returns <= 0, one with it > 0.
+  std::map<std::string, double> goals = {{"MountainCarContinuous-v0", 0.0}};
+  read_env_table(t, "goal", "a number", source, goals, number);
+  const toml::array* grids = t["grid"].as_array();
+  const toml::array* sweeps = t["sweep"].as_array();
+  if (grids && !grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
+  if (sweeps && !sweeps->is_array_of_tables()) throw UsageError(source + ": 'sweep' must be [[sweep]] tables");
+  if ((!grids || grids->empty()) && (!sweeps || sweeps->empty()))
+    throw UsageError(source + ": a study needs at least one [[grid]] or [[sweep]] table");
+
+  // One arm: [set] with `keys` on top. Names are [<preset>_]<env>_<noise><suffix>; a name seen before is refused,
+  // except that a sweep's point that is its own base is that base arm (`same_as_base`).
+  std::set<std::string> arm_names;
+  auto add_arm = [&](const toml::table& keys, const std::string& suffix, const std::string& where,
+                     StudyArm arm) -> const StudyArm& {
+    toml::table merged = common;
+    for (const auto& [k, v] : keys) merged.insert_or_assign(k, v);
+    Config config = report_preset();
+    apply_toml(config, toml_text(merged), where);
+    config.seed = study.seeds.front();
+    // Arms of another preset than the report's say so first (studies/mujoco.toml mixes two).
+    const std::string name =
+        (config.preset == "report" ? "" : config.preset + "_") + config.env + "_" + config.noise + suffix;
+    validate(config, where + " arm " + name);
+    if (config.test_episodes < 1)
+      throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
+                                   "are over the final noise-free test returns)",
+                                   where, name));
+    if (!arm_names.insert(name).second)
+      throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
+    arm.name = name;
+    arm.config = config;
+    if (const auto it = thresholds.find(config.env); it != thresholds.end())
+      arm.success_threshold = it->second;
+    else
+      arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
+    if (const auto it = slump_rules.find(config.env); it != slump_rules.end()) arm.slump = it->second;
+    if (const auto it = goals.find(config.env); it != goals.end()) arm.goal_return = it->second;
+    study.arms.push_back(arm);
+    return study.arms.back();
+  };
+  auto check_key = [](const std::string& key, const std::string& where, const char* what) {
+    if (key == "seed")
+      throw UsageError(fmt::format("{}: 'seed' cannot be a {} key (the study's 'seeds' list sets it)", where, what));
+  };
+
+  // [[grid]]: every combination of the listed values is an arm.
+  for (std::size_t g = 0; grids && g < grids->size(); ++g) {
+    const toml::table& grid = *grids->get(g)->as_table();
+    const std::string where = fmt::format("{} [[grid]] {}", source, g + 1);
+    // Axes: env first, noise second, then the other keys in file (alphabetical) order.
+    std::vector<std::string> keys;
+    for (const auto& [key, node] : grid) keys.emplace_back(key.str());
+    std::stable_sort(keys.begin(), keys.end(), [](const std::string& a, const std::string& b) {
+      auto rank = [](const std::string& k) { return k == "env" ? 0 : k == "noise" ? 1 : 2; };
+      return rank(a) < rank(b);
+    });
+    std::vector<std::vector<const toml::node*>> values;
+    for (const auto& key : keys) {
+      check_key(key, where, "grid");
+      values.push_back(axis_values(key, *grid.get(key), where + " key '" + key + "'"));
+    }
+    // Every combination, the first axis outermost (an odometer over `pick`).
+    std::vector<std::size_t> pick(keys.size(), 0);
+    for (;;) {
+      toml::table chosen;
+      StudyArm arm;
+      std::string suffix;
+      for (std::size_t i = 0; i < keys.size(); ++i) {
+        const toml::node& v = *values[i][pick[i]];
+        chosen.insert_or_assign(keys[i], v);
+        arm.axes.emplace_back(keys[i], label(v));
+        if (keys[i] != "env" && keys[i] != "noise" && values[i].size() > 1) suffix += "_" + keys[i] + "-" + label(v);
+      }
+      add_arm(chosen, suffix, where, arm);
+      std::size_t i = keys.size();
+      while (i > 0 && ++pick[i - 1] == values[i - 1].size()) pick[--i] = 0;
+      if (i == 0) break;
+    }
+  }
+
+  // [[sweep]]: env and noise are crossed as in a grid, each combination a base arm; every other key
+  // is varied alone around each base, one arm per value (a value equal to the base's is the base).
+  for (std::size_t w = 0; sweeps && w < sweeps->size(); ++w) {
+    const toml::table& sweep = *sweeps->get(w)->as_table();
+    const std::string where = fmt::format("{} [[sweep]] {}", source, w + 1);
+    std::vector<const toml::node*> envs{nullptr}, noises{nullptr};
+    std::vector<std::string> swept;
+    for (const auto& [key, node] : sweep) {
+      const std::string k(key.str());
+      check_key(k, where, "sweep");
+      if (k == "env") envs = axis_values(k, node, where + " key 'env'");
+      else if (k == "noise") noises = axis_values(k, node, where + " key 'noise'");
+      else swept.push_back(k);
+    }
+    if (swept.empty())
+      throw UsageError(where + ": a sweep needs a key to vary besides env and noise (use [[grid]] for a plain arm)");
+    for (const toml::node* env : envs)
+      for (const toml::node* noise : noises) {
+        toml::table base_keys;
+        if (env) base_keys.insert("env", *env);
+        if (noise) base_keys.insert("noise", *noise);
+        StudyArm base_arm;
+        base_arm.sweep_base = true;
+        const StudyArm* found = nullptr;
+        toml::table merged = common;
+        for (const auto& [k, v] : base_keys) merged.insert_or_assign(k, v);
+        Config base_config = report_preset();
+        apply_toml(base_config, toml_text(merged), where);
+        const std::string base_name = base_config.env + "_" + base_config.noise;
+        for (const auto& a : study.arms)
+          if (a.name == base_name) found = &a;
+        if (found && !found->sweep_base)
+          throw UsageError(fmt::format("{}: the sweep's base arm '{}' is also an arm of a [[grid]]", where, base_name));
+        const std::string base = found ? found->name : add_arm(base_keys, "", where, base_arm).name;
+        Config base_now = base_config;
+        base_now.seed = study.seeds.front();
+        for (const auto& key : swept) {
+          for (const toml::node* v : axis_values(key, *sweep.get(key), where + " key '" + key + "'")) {
+            toml::table keys = base_keys;
+            keys.insert_or_assign(key, *v);
+            toml::table m = merged;
+            m.insert_or_assign(key, *v);
+            Config point = report_preset();
+            apply_toml(point, toml_text(m), where);
+            point.seed = base_now.seed;
+            if (point == base_now) continue;  // the base itself: shared by every axis
+            StudyArm arm;
+            arm.sweep_key = key;
+            arm.sweep_value = label(*v);
+            arm.sweep_of = base;
+            add_arm(keys, "_" + key + "-" + label(*v), where, arm);
+          }
+        }
+      }
+  }
+  for (std::size_t a = 0; a < study.arms.size(); ++a)
+    for (auto seed : study.seeds) {
+      StudyRun run;
+      run.arm = static_cast<int>(a);
+      run.seed = seed;
+      run.config = study.arms[a].config;
+      run.config.seed = seed;
+      run.dir = fmt::format("runs/{}/seed{}", study.arms[a].name, seed);
+      study.runs.push_back(run);
+    }
+  return study;
+}
+
+Study load_study(const std::string& path) {
+  std::string text;
+  try {
+    text = read_text_file(path);
+  } catch (const Error& e) {
+    throw UsageError(std::string("study file: ") + e.what());
+  }
+  return parse_study(text, path);
+}
+
+}  // namespace ddpg

@@ -1,0 +1,218 @@
+// `ddpg study`'s planning (study_plan.h).
+#include "study_plan.h"
+
+#include <algorithm>
+#include <fstream>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+#include <torch/cuda.h>
+
+#include "ddpg/train/checkpoint.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/group_file.h"
+#include "ddpg/train/run_directory.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/train/trainer.h"
+
+namespace ddpg::study_plan {
+namespace {
+
+long long expected_steps(const Config& c) {
+  if (c.total_timesteps > 0) return c.total_timesteps;
+  return static_cast<long long>(c.warmup_episodes + c.episodes) * make_env(c.env)->spec().max_episode_steps;
+}
+
+Task plan_run(const StudyRun& run, const fs::path& out) {
+  Task task;
+  task.run = &run;
+  task.expected = expected_steps(run.config);
+  const fs::path dir = out / run.dir;
+  std::error_code ec;
+  const bool finished = fs::exists(dir / "summary.json", ec);
+  const bool resumable = fs::exists(dir / "config.toml", ec) &&
+                         find_latest_checkpoint((dir / "checkpoints").string()).latest.has_value();
+  if (!finished && !resumable) return task;  // never started, or stopped before its first checkpoint
+  const Config existing = load_config_file((dir / "config.toml").string());
+  const std::vector<std::string> keys = differing_keys(existing, run.config);
+  bool longer = false;
+  for (const auto& key : keys) {
+    if (!resume_may_change(key))
+      throw UsageError(fmt::format("{}: the study now sets a different '{}' than the run was started with; "
+                                   "use another --out for a changed study",
+                                   dir.string(), key));
+    longer = longer || key == "episodes" || key == "total_timesteps";
+  }
+  // A finished run is what it is, whichever device, threads or engine trained it (a study trained on a
+  // GPU, reported on a laptop); only more episodes or steps make it unfinished.
+  if (!finished || longer)
+    for (const auto& key : keys) task.resume_sets.push_back(key + "=" + value_text(run.config, key));
+  if (finished && existing.episodes > run.config.episodes)
+    throw UsageError(fmt::format("{}: finished {} episodes, more than the study's {}; use another --out",
+                                 dir.string(), existing.episodes, run.config.episodes));
+  task.steps_at_start = recorded_steps(dir);
+  task.state = finished && task.resume_sets.empty() ? RunState::kDone : RunState::kResume;
+  return task;
+}
+
+// Batched groups: the unfinished runs grouped by what their update shares,
+// each group's configs (with its device) and group file written into the study.
+std::vector<Unit> group_units(const Study& study, const std::vector<Task*>& todo, const fs::path& out,
+                              const StudyOptions& options) {
+  std::vector<std::string> keys;
+  std::vector<std::vector<Task*>> groups;
+  for (Task* t : todo) {
+    Config c = t->run->config;
+    c.device = "group";  // assigned below
+    const std::string key = group_key(c);
+    const auto it = std::find(keys.begin(), keys.end(), key);
+    if (it == keys.end()) {
+      keys.push_back(key);
+      groups.push_back({t});
+    } else {
+      groups[static_cast<std::size_t>(it - keys.begin())].push_back(t);
+    }
+  }
+  int gpus = 1;
+  if (options.device == "cuda") {
+    gpus = static_cast<int>(torch::cuda::device_count());
+    if (gpus < 1) throw UsageError("study --device cuda: no CUDA device is visible");
+  }
+  std::error_code ec;
+  std::vector<Unit> units;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    Unit u;
+    u.name = fmt::format("group{}_{}", g, groups[g].front()->run->config.env);
+    const std::string device = options.device == "cuda" ? fmt::format("cuda:{}", g % static_cast<std::size_t>(gpus))
+                                                        : options.device;
+    Config first = groups[g].front()->run->config;
+    first.device = device;
+    std::int64_t replay = 0;
+    for (const Task* t : groups[g]) replay += t->run->config.buffer_size;
+    check_group_fits(first, static_cast<std::int64_t>(groups[g].size()), replay);  // before any file is written
+    fs::create_directories(out / "groups", ec);
+    std::vector<GroupEntry> entries;
+    for (Task* t : groups[g]) {
+      entries.push_back({"../" + t->run->dir, "../" + write_run_config(study, *t, out, device)});
+      u.tasks.push_back(t);
+    }
+    u.group_file = "groups/" + u.name + ".toml";
+    write_group_file((out / u.group_file).string(), entries);
+    u.log = (out / "logs" / (u.name + ".log")).string();
+    units.push_back(std::move(u));
+  }
+  return units;
+}
+
+}  // namespace
+
+long long Unit::remaining() const {
+  long long n = 0;
+  for (const auto* t : tasks) n += t->expected - t->steps_at_start;
+  return n;
+}
+
+Plan plan_study(const Study& study, const fs::path& out, const StudyOptions& options) {
+  // A directory belongs to one study: its name is in DIR/study.toml.
+  std::error_code ec;
+  if (fs::exists(out / "study.toml", ec)) {
+    std::string other = "study";
+    try {
+      other = toml::parse_file((out / "study.toml").string())["name"].value_or(std::string("study"));
+    } catch (const toml::parse_error&) {
+      throw UsageError("'" + out.string() + "/study.toml' is not a study file: not a study directory");
+    }
+    if (other != study.name)
+      throw UsageError(fmt::format("'{}' was started by the study '{}', not '{}': use another --out", out.string(),
+                                   other, study.name));
+  }
+  Plan plan;
+  plan.tasks.reserve(study.runs.size());  // units point into it
+  for (const auto& run : study.runs) plan.tasks.push_back(plan_run(run, out));
+  std::vector<Task*> todo;
+  for (auto& t : plan.tasks)
+    if (t.state != RunState::kDone) todo.push_back(&t);
+  plan.done = static_cast<int>(plan.tasks.size() - todo.size());
+  if (options.batched || options.device != "cpu") {
+    plan.units = group_units(study, todo, out, options);
+  } else {
+    for (Task* t : todo)
+      plan.units.push_back({run_name(study, *t), {t}, "", (out / "logs" / (file_stem(study, *t) + ".log")).string()});
+  }
+  // Longest first: with N at a time, the last ones to finish are short.
+  std::stable_sort(plan.units.begin(), plan.units.end(),
+                   [](const Unit& a, const Unit& b) { return a.remaining() > b.remaining(); });
+  return plan;
+}
+
+long long recorded_steps(const fs::path& dir) {
+  std::ifstream in(dir / "episodes.csv");
+  std::string line, last;
+  std::getline(in, line);  // header
+  while (std::getline(in, line))
+    if (!line.empty()) last = line;
+  if (last.empty()) return 0;
+  try {
+    return std::stoll(last.substr(last.find(',') + 1));
+  } catch (...) {
+    return 0;
+  }
+}
+
+std::string run_name(const Study& study, const Task& t) {
+  return fmt::format("{} seed {}", study.arms[static_cast<std::size_t>(t.run->arm)].name, t.run->seed);
+}
+
+std::string file_stem(const Study& study, const Task& t) {
+  return fmt::format("{}_seed{}", study.arms[static_cast<std::size_t>(t.run->arm)].name, t.run->seed);
+}
+
+std::string write_run_config(const Study& study, const Task& t, const fs::path& out, const std::string& device) {
+  Config c = t.run->config;
+  if (!device.empty()) c.device = device;
+  const std::string file = "configs/" + file_stem(study, t) + ".toml";
+  write_file_atomically((out / file).string(), to_toml(c));
+  return file;
+}
+
+std::string last_line_of(const std::string& path) {
+  std::ifstream in(path);
+  std::string line, last;
+  while (std::getline(in, line))
+    if (line.find_first_not_of(" \r\t") != std::string::npos) last = line;
+  const auto cr = last.rfind('\r');
+  return cr == std::string::npos ? last : last.substr(cr + 1);
+}
+
+std::string blas_warning(const Plan& plan, const fs::path& out, const std::string& blas_now) {
+  int others = 0;
+  std::string other;
+  for (const auto& t : plan.tasks) {
+    if (t.state != RunState::kDone) continue;
+    try {
+      const RunSummary s = read_run_summary((out / t.run->dir).string());
+      if (s.device != "cpu" || s.blas.empty() || s.blas == blas_now) continue;  // unrecorded: cannot tell
+      ++others;
+      other = s.blas;
+    } catch (const std::exception&) {
+      // an unreadable summary is the report's to name
+    }
+  }
+  if (others == 0) return "";
+  return fmt::format("study: warning: {} finished runs were trained with another BLAS kernel ('{}') than this process "
+                     "uses ('{}'), so the runs trained now are other draws of their seeds, not the same runs; "
+                     "OPENBLAS_CORETYPE sets OpenBLAS's kernel (README, \"Determinism\")",
+                     others, other, blas_now);
+}
+
+std::string outcome(const fs::path& dir) {
+  try {
+    const RunSummary s = read_run_summary(dir.string());
+    return fmt::format("final test return {:.1f} ({} env steps)", s.final_test_mean, s.total_steps);
+  } catch (const std::exception& e) {
+    return std::string("no summary: ") + e.what();
+  }
+}
+
+}  // namespace ddpg::study_plan

@@ -1,0 +1,173 @@
+// `ddpg study --launcher local` (the default): every unit of the study's plan
+// (study_plan.h: a run, or a batched group of runs) as a child `ddpg train`
+// process (process.h), N at a time, waited for without polling.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <iostream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "ddpg/train/build_info.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/process.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/study/study.h"
+#include "study_plan.h"
+
+namespace ddpg {
+namespace {
+
+using namespace study_plan;
+using Clock = std::chrono::steady_clock;
+
+// The `ddpg train` arguments of a unit; a run's start gets its config file first.
+std::vector<std::string> train_args(const Study& study, const Unit& u, const fs::path& out) {
+  if (!u.group_file.empty()) return {"train", "--group", (out / u.group_file).string()};
+  const Task& t = *u.tasks.front();
+  const std::string dir = (out / t.run->dir).string();
+  if (t.state == RunState::kResume) {
+    std::vector<std::string> args = {"train", "--resume", dir};
+    for (const auto& s : t.resume_sets) args.insert(args.end(), {"--set", s});
+    return args;
+  }
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    { const DirectoryLock in_use(dir, "run directory"); }  // refuses if a process still writes it
+    remove_tree(dir);  // a start that never reached a checkpoint
+  }
+  return {"train", "--config", (out / write_run_config(study, t, out)).string(), "--out", dir};
+}
+
+// A unit's training process while it runs.
+struct Running {
+  Unit* unit;
+  std::unique_ptr<ChildProcess> process;
+  Clock::time_point started = Clock::now();
+  bool asked_to_stop = false;
+};
+
+}  // namespace
+
+StudyProgress run_study(const Study& study, const StudyOptions& options) {
+  const fs::path out(options.out);
+  std::error_code ec;
+  fs::create_directories(out / "logs", ec);
+  fs::create_directories(out / "configs", ec);
+  if (ec) throw Error("cannot create study directory '" + options.out + "': " + ec.message());
+  const DirectoryLock lock(options.out, "study directory");
+
+  Plan plan = plan_study(study, out, options);
+  write_file_atomically((out / "study.toml").string(), study.text);
+  std::size_t todo = 0;
+  for (const auto& u : plan.units) todo += u.tasks.size();
+  StudyProgress progress;
+  progress.done = plan.done;
+  const std::string pace = static_cast<std::size_t>(options.jobs) >= plan.units.size() && plan.units.size() > 1
+                               ? std::string("all at once")
+                               : fmt::format("{} at a time", options.jobs);
+  std::cout << fmt::format("study '{}': {} arms x {} seeds = {} runs in {}; {} finished already, {} to run, {}{}\n",
+                           study.name, study.arms.size(), study.seeds.size(), plan.tasks.size(), options.out,
+                           progress.done, todo, pace,
+                           plan.units.size() == todo ? std::string()
+                                                     : fmt::format(" ({} batched groups on {})", plan.units.size(),
+                                                                   options.device))
+            << std::flush;
+
+  if (todo > 0 && options.device == "cpu") {
+    const std::string warning = blas_warning(plan, out, build_info().blas_at_runtime);
+    if (!warning.empty()) std::cerr << warning << "\n" << std::flush;
+  }
+
+  const auto t0 = Clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+  std::vector<Running> running;
+  std::vector<const Task*> ended;  // finished or failed in this invocation
+  std::size_t next = 0;
+  auto print_progress = [&](bool newline) {
+    long long remaining = 0, done_now = 0;
+    auto count = [&](const Task& t, long long now) {
+      remaining += std::max(0LL, t.expected - now);
+      done_now += std::max(0LL, now - t.steps_at_start);
+    };
+    std::size_t runs_running = 0, runs_left = 0;
+    for (const auto* t : ended) count(*t, t->expected);
+    for (const auto& r : running)
+      for (const auto* t : r.unit->tasks) count(*t, recorded_steps(out / t->run->dir)), ++runs_running;
+    for (std::size_t i = next; i < plan.units.size(); ++i)
+      for (const auto* t : plan.units[i].tasks) count(*t, t->steps_at_start), ++runs_left;
+    const double rate = static_cast<double>(done_now) / std::max(elapsed(), 1e-9);
+    const std::string line =
+        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress.done, runs_running, runs_left,
+                    progress.failed ? fmt::format(", {} FAILED", progress.failed) : "", duration_text(elapsed()),
+                    done_now > 0 ? duration_text(static_cast<double>(remaining) / rate) : "?");
+    if (options.interactive) std::cout << '\r' << line << "\033[K" << (newline ? "\n" : "") << std::flush;
+    else std::cout << line << std::endl;
+  };
+  auto stopping = [&] { return options.stop_signal && options.stop_signal->load() != 0; };
+  const auto report_every = std::chrono::seconds(options.interactive ? 1 : 60);
+  auto next_report = Clock::now() + report_every;
+
+  for (;;) {
+    if (stopping()) {
+      // Each process is asked once: it checkpoints and exits 130/143 (a second signal would stop it at once).
+      for (auto& r : running)
+        if (!r.asked_to_stop) {
+          r.process->signal(SIGTERM);
+          r.asked_to_stop = true;
+        }
+    }
+    while (!stopping() && next < plan.units.size() && static_cast<int>(running.size()) < options.jobs) {
+      Unit& u = plan.units[next++];
+      std::vector<std::string> argv = {options.program};
+      for (auto& a : train_args(study, u, out)) argv.push_back(std::move(a));
+      // Its own process group: a Ctrl-C reaches the study, which then asks each process to stop.
+      // If the study dies, training checkpoints and stops instead of running on unsupervised.
+      running.push_back({&u, std::make_unique<ChildProcess>(argv, SpawnOptions{u.log, true, true, false})});
+      if (!options.interactive) {
+        if (u.group_file.empty())
+          std::cout << fmt::format("{} {}\n", u.tasks.front()->state == RunState::kResume ? "resume" : "start", u.name);
+        else
+          std::cout << fmt::format("start {}: {} runs as one batched group\n", u.name, u.tasks.size());
+      }
+    }
+    if (running.empty()) break;
+
+    std::vector<ChildProcess*> children;
+    for (auto& r : running) children.push_back(r.process.get());
+    const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(next_report - Clock::now());
+    for (auto* child : wait_for_children(children, std::max(wait, std::chrono::milliseconds(0)), options.wake_fd)) {
+      const auto it = std::find_if(running.begin(), running.end(), [&](const Running& r) { return r.process.get() == child; });
+      const Unit& u = *it->unit;
+      const int code = *child->exit_code();
+      const double took = std::chrono::duration<double>(Clock::now() - it->started).count();
+      if (code == 0) {
+        for (const Task* t : u.tasks) {
+          ++progress.done;
+          ended.push_back(t);
+          if (options.interactive) std::cout << "\r\033[K";
+          std::cout << fmt::format("finished {} in {}: {}\n", run_name(study, *t), duration_text(took),
+                                   outcome(out / t->run->dir));
+        }
+      } else if (!(it->asked_to_stop && (code == 130 || code == 143))) {  // else checkpointed: the next invocation resumes it
+        progress.failed += static_cast<int>(u.tasks.size());
+        for (const Task* t : u.tasks) ended.push_back(t);
+        if (options.interactive) std::cout << "\r\033[K";
+        std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", u.name, code, last_line_of(u.log), u.log);
+      }
+      running.erase(it);
+    }
+    if (Clock::now() >= next_report) {
+      print_progress(false);
+      next_report = Clock::now() + report_every;
+    }
+  }
+  if (stopping()) progress.stopped_by_signal = options.stop_signal->load();
+  print_progress(true);
+  return progress;
+}
+
+}  // namespace ddpg

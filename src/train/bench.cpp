@@ -1,0 +1,251 @@
+#include "ddpg/train/bench.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <torch/cuda.h>
+#include <ATen/record_function.h>
+#include <torch/torch.h>
+
+#include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/train/build_info.h"
+#include "ddpg/agent/cpu_engine.h"
+#include "ddpg/agent/ddpg.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/train/trainer.h"
+
+namespace ddpg {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void synchronize(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+// Runs fn in rounds until `seconds` have passed; returns seconds per call.
+// Device work is waited for before each clock read.
+template <typename Fn>
+double time_per_call(double seconds, Fn&& fn, const torch::Device& device = torch::kCPU) {
+  for (int i = 0; i < 20; ++i) fn();  // warm up
+  synchronize(device);
+  long long calls = 0;
+  const auto t0 = Clock::now();
+  double elapsed = 0;
+  long long round = 10;
+  while (elapsed < seconds) {
+    for (long long i = 0; i < round; ++i) fn();
+    synchronize(device);
+    calls += round;
+    round *= 2;
+    elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  return elapsed / static_cast<double>(calls);
+}
+
+// One whole `ddpg train` of config in a scratch run directory, removed after: the end-to-end rows.
+TrainResult train_in_scratch_dir(const Config& config) {
+  const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-bench-{}", ::getpid());
+  remove_tree(dir.string());
+  const TrainResult r = train(config, dir.string(), TrainOptions{});
+  remove_tree(dir.string());
+  return r;
+}
+
+std::atomic<long long> aten_calls{0};
+
+// ATen operator calls per call of fn: every op the dispatcher records
+// (RecordFunction, FUNCTION scope), ops called inside other ops included.
+template <typename Fn>
+double aten_calls_per_call(Fn&& fn, int calls = 20) {
+  aten_calls = 0;
+  const auto handle = at::addGlobalCallback(
+      at::RecordFunctionCallback([](const at::RecordFunction&) -> std::unique_ptr<at::ObserverContext> {
+        ++aten_calls;
+        return nullptr;
+      }).scopes({at::RecordScope::FUNCTION}));
+  for (int i = 0; i < calls; ++i) fn();
+  at::removeCallback(handle);
+  return static_cast<double>(aten_calls.load()) / calls;
+}
+
+}  // namespace
+
+// Training speed on one task with the cleanrl and paper presets: env steps/s after a short random
+// warm-up (one batch), every update path that applies, side by side in one sitting.
+std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
+  std::vector<BenchRow> rows;
+  struct Arm {
+    std::string name;
+    Config config;
+  };
+  std::vector<Arm> arms;
+  arms.push_back({"cleanrl preset", cleanrl_preset()});
+  arms.push_back({"paper preset", paper_preset()});
+  arms.push_back({"paper preset, no batch norm", paper_preset()});
+  arms.back().config.batch_norm = false;
+  const auto env = make_env(o.train_env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  for (Arm& arm : arms) {
+    Config& e = arm.config;
+    e.env = o.train_env;
+    e.total_timesteps = o.train_steps;
+    e.warmup_episodes = 0;
+    e.warmup_steps = e.batch_size;
+    e.test_episodes = 0;
+    e.threads = o.threads;
+    e.device = o.device;
+    std::string declined;  // why the CPU engine does not train this network, if it does not
+    for (const char* engine : {"auto", "reference"}) {
+      e.engine = engine;
+      const DDPG probe(e, obs, act, resolve_device(o.device));
+      const bool fast = probe.uses_cpu_engine();
+      // Where the CPU engine declines the network (batch norm), the reference row alone says why.
+      if (e.engine == "auto" && !fast && probe.device().is_cpu()) {
+        declined = probe.engine_reason();
+        continue;
+      }
+      const TrainResult r = train_in_scratch_dir(e);
+      const std::string path = fast                       ? "CPU engine"
+                               : !probe.device().is_cpu() ? "on " + probe.device().str()
+                               : declined.empty()         ? "reference"
+                                                          : "reference: the CPU engine declines it (" + declined + ")";
+      rows.push_back({fmt::format("train {}, {}{}", o.train_env, arm.name, e.engine == "reference" ? ", reference" : ""),
+                      r.steps_per_second, "steps/s",
+                      fmt::format("{} nets, batch {}, {} env steps, 1 critic update per step; {}",
+                                  fmt::join(e.actor_hidden, "-"), e.batch_size, o.train_steps, path)});
+    }
+  }
+  return rows;
+}
+
+std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
+  configure_runtime(o.threads);
+  const torch::Device device = resolve_device(o.device);
+  if (!o.train_env.empty()) return task_training_rows(o);
+  std::vector<BenchRow> rows;
+
+  for (const auto& id : registered_env_ids()) {
+    auto env = make_env(id);
+    std::vector<float> obs(env->observation_size());
+    std::vector<double> a(env->action_size(), 0.3);
+    env->reset(std::uint64_t{0}, obs.data());
+    volatile double sink = 0;
+    const double t = time_per_call(o.seconds / 4, [&] {
+      for (int i = 0; i < 1000; ++i) {
+        const StepResult r = env->step(a.data(), obs.data());
+        sink = sink + r.reward;
+        if (r.terminated || r.truncated) env->reset(std::nullopt, obs.data());
+      }
+    });
+    rows.push_back({"env steps/s " + id, 1000.0 / t, "steps/s", "random-free fixed action, resets included"});
+  }
+
+  // Where the CPU engine runs, each figure also with the reference update
+  // (autograd + torch::optim::Adam): a side-by-side ratio from one sitting.
+  struct Path {
+    std::string engine, suffix;
+  };
+  std::vector<Path> paths{{"reference", ""}};
+  {
+    Config probe = report_preset();
+    DDPG agent(probe, 3, 1, device);
+    if (agent.uses_cpu_engine()) paths = {{"auto", ""}, {"reference", ", reference"}};
+  }
+  auto path_note = [&](const Path& p) {
+    return std::string(p.engine == "auto" ? "CPU engine" : device.is_cpu() ? "reference" : "reference on " + device.str());
+  };
+
+  Config c = report_preset();
+  for (const Path& path : paths) {
+    c.engine = path.engine;
+    torch::manual_seed(0);
+    for (int batch : {64, 256}) {
+      c.batch_size = batch;
+      DDPG agent(c, 3, 1, device);
+      ReplayBuffer replay(c.buffer_size, 3, 1, device);
+      Rng rng(1);
+      std::vector<float> s(3), a(1);
+      for (int i = 0; i < c.buffer_size; ++i) {
+        for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
+        a[0] = static_cast<float>(rng.uniform(-1, 1));
+        replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
+      }
+      // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
+      for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
+      const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
+      rows.push_back({fmt::format("update, batch {}{}", batch, path.suffix), t * 1e3, "ms",
+                      "sample + critic + actor + soft updates; " + path_note(path)});
+      if (batch != 256) continue;
+      rows.push_back({"ATen calls per update" + path.suffix,
+                      aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }), "calls",
+                      "recorded operator calls, nested ones included, sampling included"});
+      if (&path == &paths.front()) {
+        const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
+        rows.push_back({"replay sample, batch 256", ts * 1e6, "us",
+                        device.is_cpu() ? "indices + row copies" : "indices + index_select"});
+      }
+      std::vector<float> mu(1);
+      const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
+      rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us", "DDPG::act; " + path_note(path)});
+      // Acting in training: right after an in-place change of the actor's weights.
+      const double tu = time_per_call(o.seconds / 4, [&] {
+        torch::NoGradGuard no_grad;
+        agent.actor->linear3->bias.add_(0.0);  // an in-place write, as each update makes
+        agent.act(s.data(), mu.data());
+      }, device);
+      rows.push_back({"actor forward after a weight change" + path.suffix, tu * 1e6, "us",
+                      "as in training (one update per action); " + path_note(path)});
+    }
+
+    // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay.
+    if (&path == &paths.front() && (device.is_cuda() || o.batched)) {
+      for (auto [k, batch] : std::vector<std::pair<int, int>>{{1, 64}, {1, 256}, {10, 256}, {40, 256}, {200, 256}}) {
+        std::vector<Config> configs(static_cast<std::size_t>(k), report_preset());
+        for (int i = 0; i < k; ++i) configs[static_cast<std::size_t>(i)].seed = static_cast<std::uint64_t>(i + 1);
+        for (auto& cf : configs) cf.batch_size = batch;
+        device_memory_peak(device);  // resets the peak
+        BatchedDDPG agents(configs, 3, 1, device);
+        Rng rng(2);
+        for (int i = 0; i < k; ++i) {
+          float* rows = agents.minibatch_rows(i);
+          for (std::int64_t j = 0; j < batch * agents.batch_row_size(); ++j) rows[j] = static_cast<float>(rng.uniform(-1, 1));
+        }
+        const std::vector<bool> all(static_cast<std::size_t>(k), true);
+        const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
+        rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
+                        fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / k, agents.graph_status())});
+        if (const std::int64_t peak = device_memory_peak(device); peak >= 0)
+          rows.push_back({fmt::format("device memory of {} agents, batch {}", k, batch), peak / 1e6, "MB",
+                          fmt::format("peak allocated; BatchedDDPG::device_bytes estimates {:.1f} MB",
+                                      BatchedDDPG::device_bytes(configs.front(), 3, 1, k) / 1e6)});
+      }
+    }
+
+    if (o.end_to_end) {
+      Config e = report_preset();
+      e.episodes = o.end_to_end_episodes;
+      e.test_episodes = 0;
+      e.threads = o.threads;
+      e.device = o.device;
+      e.engine = path.engine;
+      for (int batch : {256, 64}) {
+        e.batch_size = batch;
+        const TrainResult r = train_in_scratch_dir(e);
+        rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
+                        r.steps_per_second, "steps/s",
+                        fmt::format("256-64 nets, batch {}, {} episodes after warm-up, 1 update per step; {}", batch,
+                                    e.episodes, path_note(path))});
+      }
+    }
+  }
+  return rows;
+}
+
+}  // namespace ddpg

@@ -1,0 +1,162 @@
+#include "ddpg/train/replay_buffer.h"
+
+#include <stdexcept>
+
+#include <torch/torch.h>
+
+namespace ddpg {
+
+ReplayBuffer::ReplayBuffer(std::int64_t capacity, std::int64_t observation_size,
+                           std::int64_t action_size, torch::Device device, bool with_replacement)
+    : capacity_(capacity),
+      observation_size_(observation_size),
+      action_size_(action_size),
+      device_(device),
+      with_replacement_(with_replacement),
+      taken_(with_replacement ? 0 : static_cast<std::size_t>(capacity), 0) {
+  if (capacity < 1) throw std::invalid_argument("replay capacity must be >= 1");
+  const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  states = torch::zeros({capacity, observation_size}, f);
+  actions = torch::zeros({capacity, action_size}, f);
+  rewards = torch::zeros({capacity, 1}, f);
+  next_states = torch::zeros({capacity, observation_size}, f);
+  terminals = torch::zeros({capacity, 1}, f);
+  index_cpu_ = torch::zeros({0}, torch::kInt64);
+}
+
+void ReplayBuffer::add(const float* state, const float* action, double reward,
+                       const float* next_state, bool terminated) {
+  const std::int64_t i = position_;
+  if (device_.is_cpu()) {
+    // Write straight into the ring's memory.
+    std::copy(state, state + observation_size_, states.data_ptr<float>() + i * observation_size_);
+    std::copy(action, action + action_size_, actions.data_ptr<float>() + i * action_size_);
+    rewards.data_ptr<float>()[i] = static_cast<float>(reward);
+    std::copy(next_state, next_state + observation_size_,
+              next_states.data_ptr<float>() + i * observation_size_);
+    terminals.data_ptr<float>()[i] = terminated ? 1.0f : 0.0f;
+  } else {
+    auto row = [](const float* p, std::int64_t n) {
+      return torch::from_blob(const_cast<float*>(p), {n}, torch::kFloat32);
+    };
+    states[i].copy_(row(state, observation_size_));
+    actions[i].copy_(row(action, action_size_));
+    rewards[i].fill_(static_cast<float>(reward));
+    next_states[i].copy_(row(next_state, observation_size_));
+    terminals[i].fill_(terminated ? 1.0f : 0.0f);
+  }
+  position_ = (position_ + 1) % capacity_;
+  if (size_ < capacity_) ++size_;
+}
+
+void ReplayBuffer::save(torch::serialize::OutputArchive& archive) const {
+  // The rows in use only: a 1e6 ring is mostly empty early in a run.
+  for (auto [name, t] : {std::pair{"states", &states}, std::pair{"actions", &actions}, std::pair{"rewards", &rewards},
+                         std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}})
+    archive.write(name, t->narrow(0, 0, size_), /*is_buffer=*/true);
+  archive.write("size", c10::IValue(size_));
+  archive.write("position", c10::IValue(position_));
+}
+
+void ReplayBuffer::load(torch::serialize::InputArchive& archive) {
+  c10::IValue size, position;
+  archive.read("size", size);
+  archive.read("position", position);
+  const std::int64_t n = size.toInt(), p = position.toInt();
+  if (n < 0 || n > capacity_ || p < 0 || p >= capacity_ || (n < capacity_ && p != n))
+    throw std::invalid_argument("replay buffer state out of range");
+  torch::NoGradGuard no_grad;
+  for (auto [name, t] : {std::pair{"states", &states}, std::pair{"actions", &actions}, std::pair{"rewards", &rewards},
+                         std::pair{"next_states", &next_states}, std::pair{"terminals", &terminals}}) {
+    torch::Tensor saved;
+    archive.read(name, saved, /*is_buffer=*/true);
+    // The rows in use; checkpoints before this one held the whole ring.
+    const bool whole = saved.dim() == 2 && saved.size(0) == capacity_;
+    if (saved.dim() != 2 || saved.size(1) != t->size(1) || (saved.size(0) != n && !whole))
+      throw std::invalid_argument(std::string("replay tensor '") + name + "' has the wrong shape");
+    (whole ? *t : t->narrow(0, 0, n)).copy_(saved);
+  }
+  size_ = n;
+  position_ = p;
+}
+
+void ReplayBuffer::draw_indices(std::int64_t batch_size, Rng& rng) {
+  if (batch_size > size_)
+    throw std::invalid_argument("cannot sample " + std::to_string(batch_size) + " transitions from " +
+                                std::to_string(size_));
+  indices_.resize(static_cast<std::size_t>(batch_size));
+  if (with_replacement_) {
+    for (auto& i : indices_) i = static_cast<std::int64_t>(rng.index(static_cast<std::uint64_t>(size_)));
+    return;
+  }
+  // Rejection sampling of distinct indices; a stamp array instead of a set
+  // (batch << size in practice, so retries are rare).
+  if (++generation_ == 0) {
+    std::fill(taken_.begin(), taken_.end(), 0);
+    generation_ = 1;
+  }
+  for (std::int64_t k = 0; k < batch_size;) {
+    const auto i = static_cast<std::int64_t>(rng.index(static_cast<std::uint64_t>(size_)));
+    if (taken_[i] == generation_) continue;
+    taken_[i] = generation_;
+    indices_[k] = i;
+    ++k;
+  }
+}
+
+void ReplayBuffer::sample_rows(std::int64_t batch_size, Rng& rng, float* rows) {
+  if (!device_.is_cpu()) throw std::logic_error("sample_rows reads a replay memory in host memory");
+  draw_indices(batch_size, rng);
+  const std::int64_t o = observation_size_, a = action_size_;
+  const float* s = states.data_ptr<float>();
+  const float* act = actions.data_ptr<float>();
+  const float* r = rewards.data_ptr<float>();
+  const float* s2 = next_states.data_ptr<float>();
+  const float* d = terminals.data_ptr<float>();
+  for (std::int64_t k = 0; k < batch_size; ++k) {
+    const std::int64_t i = indices_[k];
+    rows = std::copy_n(s + i * o, o, rows);
+    rows = std::copy_n(act + i * a, a, rows);
+    *rows++ = r[i];
+    rows = std::copy_n(s2 + i * o, o, rows);
+    *rows++ = d[i];
+  }
+}
+
+const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
+  draw_indices(batch_size, rng);
+  if (index_cpu_.numel() != batch_size) {
+    index_cpu_ = torch::empty({batch_size}, torch::kInt64);
+    index_device_ = device_.is_cpu() ? index_cpu_ : torch::empty({batch_size}, torch::dtype(torch::kInt64).device(device_));
+    const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
+    batch_ = {torch::empty({batch_size, observation_size_}, f), torch::empty({batch_size, action_size_}, f),
+              torch::empty({batch_size, 1}, f), torch::empty({batch_size, observation_size_}, f),
+              torch::empty({batch_size, 1}, f)};
+  }
+  const std::int64_t* out = indices_.data();
+  if (device_.is_cpu()) {
+    // Row copies straight from the ring (what index_select does, without its dispatch).
+    auto gather = [&](const torch::Tensor& from, torch::Tensor& to) {
+      const std::int64_t width = from.size(1);
+      const float* src = from.data_ptr<float>();
+      float* dst = to.data_ptr<float>();
+      for (std::int64_t k = 0; k < batch_size; ++k) std::copy_n(src + out[k] * width, width, dst + k * width);
+    };
+    gather(states, batch_.states);
+    gather(actions, batch_.actions);
+    gather(rewards, batch_.rewards);
+    gather(next_states, batch_.next_states);
+    gather(terminals, batch_.terminals);
+    return batch_;
+  }
+  std::copy_n(out, batch_size, index_cpu_.data_ptr<std::int64_t>());
+  index_device_.copy_(index_cpu_, /*non_blocking=*/false);
+  torch::index_select_out(batch_.states, states, 0, index_device_);
+  torch::index_select_out(batch_.actions, actions, 0, index_device_);
+  torch::index_select_out(batch_.rewards, rewards, 0, index_device_);
+  torch::index_select_out(batch_.next_states, next_states, 0, index_device_);
+  torch::index_select_out(batch_.terminals, terminals, 0, index_device_);
+  return batch_;
+}
+
+}  // namespace ddpg

@@ -1,0 +1,94 @@
+#include "ddpg/train/run_directory.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "ddpg/base/errors.h"
+#include "ddpg/policy/policy.h"
+
+namespace ddpg {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunSummary, env, noise, seed, episodes, total_steps,
+                                                final_test_returns, final_test_mean, final_test_std, wall_seconds,
+                                                train_steps_per_second, device, threads, blas, best_test_mean,
+                                                best_after_episode, best_total_steps)
+
+namespace {
+
+const std::vector<std::string> kEpisodeColumns = {"episode", "total_steps", "return", "length", "eps",
+                                                  "critic_loss", "actor_loss", "mean_q", "updates", "wall_s"};
+const std::vector<std::string> kEvalColumns = {"after_episode", "total_steps", "test_episode",
+                                               "return", "length", "terminated"};
+
+}  // namespace
+
+RunSummary read_run_summary(const std::string& run_dir) {
+  const std::string file = (std::filesystem::path(run_dir) / "summary.json").string();
+  try {
+    return nlohmann::json::parse(read_text_file(file)).get<RunSummary>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(fmt::format("{}: unreadable ({})", file, e.what()));
+  }
+}
+
+RunDirectory RunDirectory::create(const std::string& dir, const Config& config) {
+  RunDirectory d(dir);
+  d.write_config(config);
+  d.episodes_ = CsvWriter(d.path("episodes.csv"), kEpisodeColumns);
+  d.evals_ = CsvWriter(d.path("eval.csv"), kEvalColumns);
+  return d;
+}
+
+RunDirectory RunDirectory::reopen(const std::string& dir) { return RunDirectory(dir); }
+
+void RunDirectory::write_config(const Config& config) { write_file_atomically(path("config.toml"), to_toml(config)); }
+
+std::string RunDirectory::path(const std::string& name) const { return (std::filesystem::path(dir_) / name).string(); }
+
+void RunDirectory::record_episode(const EpisodeRecord& r) {
+  const double nan = std::nan("");
+  const bool any = r.stats.updates > 0;
+  episodes_.row({std::to_string(r.episode), std::to_string(r.total_steps), format_number(r.episode_return),
+                 std::to_string(r.length), format_number(r.eps), format_number(any ? r.stats.critic_loss : nan),
+                 format_number(any ? r.stats.actor_loss : nan), format_number(any ? r.stats.mean_q : nan),
+                 std::to_string(r.stats.updates), fmt::format("{:.3f}", r.wall_seconds)});
+}
+
+void RunDirectory::record_test_episode(int after_episode, std::int64_t total_steps, int test_episode,
+                                       const EpisodeResult& r) {
+  evals_.row({std::to_string(after_episode), std::to_string(total_steps), std::to_string(test_episode),
+              format_number(r.total_reward), std::to_string(r.length), r.reached_terminal ? "1" : "0"});
+}
+
+CheckpointPart RunDirectory::checkpoint_part() {
+  return {"run_files",
+          [this](torch::serialize::OutputArchive& a) {
+            a.write("episodes_csv_bytes", c10::IValue(episodes_.offset()));
+            a.write("eval_csv_bytes", c10::IValue(evals_.offset()));
+          },
+          [this](torch::serialize::InputArchive& a) {
+            c10::IValue episodes, evals;
+            a.read("episodes_csv_bytes", episodes);
+            a.read("eval_csv_bytes", evals);
+            episodes_ = CsvWriter::reopen(path("episodes.csv"), episodes.toInt());
+            evals_ = CsvWriter::reopen(path("eval.csv"), evals.toInt());
+          }};
+}
+
+void RunDirectory::finish(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata,
+                          const RunSummary& summary) {
+  agent.save(path("agent.pt"));
+  export_actor(agent.actor, actions, metadata, path("actor.pt"));
+  write_file_atomically(path("summary.json"), nlohmann::json(summary).dump(2) + "\n");
+}
+
+void RunDirectory::save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata) {
+  agent.save(path("agent_best.pt"));
+  export_actor(agent.actor, actions, metadata, path("actor_best.pt"));
+}
+
+}  // namespace ddpg
