@@ -80,40 +80,61 @@ else()
 endif()
 message(STATUS "ddpg: MuJoCo tasks: ${DDPG_HAVE_MUJOCO}: ${_mujoco_why}")
 
-# ---- the DDPG library --------------------------------------------------------
-add_library(ddpg_core SHARED
-  src/train/build_info.cpp
+# ---- the libraries, one per layer --------------------------------------------
+# ddpg_base: what every layer shares (config, files, statistics); no LibTorch.
+add_library(ddpg_base SHARED
   src/base/config.cpp
-  src/agent/cpu_engine.cpp
-  src/agent/networks.cpp
-  src/train/replay_buffer.cpp
-  src/train/exploration.cpp
-  src/train/action_map.cpp
-  src/agent/ddpg.cpp
-  src/agent/batched_ddpg.cpp
-  src/agent/cuda_graph.cpp
-  src/policy/rollout.cpp
-  src/train/trainer.cpp
-  src/train/train_messages.cpp
+  src/base/checkpoint_files.cpp
   src/base/group_file.cpp
-  src/policy/policy.cpp
-  src/base/run_files.cpp
-  src/train/run_directory.cpp
   src/base/process.cpp
-  src/train/bench.cpp
-  src/train/checkpoint.cpp
-  src/base/statistics.cpp
+  src/base/run_files.cpp
+  src/base/run_summary.cpp
+  src/base/statistics.cpp)
+add_library(ddpg::base ALIAS ddpg_base)
+target_include_directories(ddpg_base PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ddpg_base PUBLIC ddpg_envs PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json)
+target_compile_options(ddpg_base PRIVATE -Wall -Wextra)
+set_target_properties(ddpg_base PROPERTIES EXPORT_NAME base POSITION_INDEPENDENT_CODE ON)
+
+# ddpg_study: `ddpg study`'s files, plans, launchers and reports; no LibTorch (what it needs of the
+# training layer, the CLI hands it: StudyOptions).
+add_library(ddpg_study SHARED
   src/study/study.cpp
   src/study/study_plan.cpp
   src/study/study_runner.cpp
   src/study/study_slurm.cpp
   src/study/study_report.cpp)
+add_library(ddpg::study ALIAS ddpg_study)
+target_link_libraries(ddpg_study PUBLIC ddpg_base PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json)
+target_compile_options(ddpg_study PRIVATE -Wall -Wextra)
+set_target_properties(ddpg_study PROPERTIES EXPORT_NAME study POSITION_INDEPENDENT_CODE ON)
+
+# ddpg_core: the agent (networks, state, updates), training, policies: LibTorch.
+add_library(ddpg_core SHARED
+  src/agent/networks.cpp
+  src/agent/ddpg.cpp
+  src/agent/cpu_engine.cpp
+  src/agent/batched_ddpg.cpp
+  src/agent/cuda_graph.cpp
+  src/train/build_info.cpp
+  src/train/replay_buffer.cpp
+  src/train/exploration.cpp
+  src/train/action_map.cpp
+  src/train/trainer.cpp
+  src/train/train_messages.cpp
+  src/train/run_directory.cpp
+  src/train/bench.cpp
+  src/train/checkpoint.cpp
+  src/policy/rollout.cpp
+  src/policy/policy.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)
 target_include_directories(ddpg_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ddpg_core
-  PUBLIC ddpg_envs ${TORCH_LIBRARIES}
+  PUBLIC ddpg_base ${TORCH_LIBRARIES}
   PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json ddpg_dep_blas)
 target_compile_options(ddpg_core PRIVATE -Wall -Wextra)
 target_compile_definitions(ddpg_core PRIVATE
@@ -145,8 +166,9 @@ add_executable(ddpg_cli
   src/cli/train_commands.cpp
   src/cli/policy_commands.cpp
   src/cli/render_command.cpp
-  src/cli/study_commands.cpp)
-target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml ddpg_dep_json)
+  src/cli/study_commands.cpp
+  src/cli/study_task.cpp)
+target_link_libraries(ddpg_cli PRIVATE ddpg_core ddpg_study ddpg_dep_fmt ddpg_dep_cli11 ddpg_dep_toml ddpg_dep_json)
 # `ddpg study` draws its figures with matplotlib: Debian's /usr/bin/python3 has it
 # (the first python3 on PATH may not); DDPG_PYTHON overrides at run time.
 find_program(DDPG_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
@@ -201,7 +223,7 @@ endif()
 message(STATUS "ddpg: drawing the MuJoCo tasks (MuJoCo's renderer on OSMesa): ${DDPG_HAVE_MUJOCO_RENDER}")
 
 # ---- install + package config: find_package(ddpg) then ddpg::ddpg ------------
-install(TARGETS ddpg_envs ddpg_core EXPORT ddpgTargets
+install(TARGETS ddpg_envs ddpg_base ddpg_study ddpg_core EXPORT ddpgTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS ddpg_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -32,7 +32,7 @@ add_executable(ddpg_tests
   cpu_engine_test.cpp
   batched_ddpg_test.cpp
   cuda_test.cpp)
-target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_dep_toml GTest::gtest_main)
+target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_study ddpg_dep_toml GTest::gtest_main)
 target_compile_definitions(ddpg_tests PRIVATE DDPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(DDPG_USE_PCH)
   target_precompile_headers(ddpg_tests PRIVATE <torch/torch.h>)

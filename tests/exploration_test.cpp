@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "ddpg/train/action_map.h"
+#include "ddpg/base/config.h"
 #include "ddpg/train/exploration.h"
 
 namespace ddpg {

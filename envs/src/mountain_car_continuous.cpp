@@ -9,7 +9,7 @@ MountainCarContinuous::MountainCarContinuous() {
   spec_.id = "MountainCarContinuous-v0";
   spec_.observation_space = {{kMinPosition, -kMaxSpeed}, {kMaxPosition, kMaxSpeed}};
   spec_.action_space = {{kMinAction}, {kMaxAction}};
-  spec_.max_episode_steps = 999;
+  spec_.max_episode_steps = kMaxEpisodeSteps;
   spec_.reward_threshold = 90.0;
   spec_.state_names = {"position", "velocity"};
   spec_.upstream = "gymnasium/envs/classic_control/continuous_mountain_car.py";

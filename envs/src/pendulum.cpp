@@ -9,7 +9,7 @@ Pendulum::Pendulum(double g) : g_(g) {
   spec_.id = "Pendulum-v1";
   spec_.observation_space = {{-1.0, -1.0, -kMaxSpeed}, {1.0, 1.0, kMaxSpeed}};
   spec_.action_space = {{-kMaxTorque}, {kMaxTorque}};
-  spec_.max_episode_steps = 200;
+  spec_.max_episode_steps = kMaxEpisodeSteps;
   spec_.state_names = {"theta", "thetadot"};
   spec_.upstream = "gymnasium/envs/classic_control/pendulum.py";
 }

@@ -17,19 +17,40 @@
 namespace ddpg {
 namespace {
 
-const std::map<std::string, std::function<std::unique_ptr<Env>()>>& registry() {
-  static const std::map<std::string, std::function<std::unique_ptr<Env>()>> table = {
-      {"Pendulum-v1", [] { return std::make_unique<Pendulum>(); }},
-      {"MountainCarContinuous-v0", [] { return std::make_unique<MountainCarContinuous>(); }},
+// What is known of an env without building it, and how to build it.
+struct Registration {
+  int max_episode_steps;
+  std::function<std::unique_ptr<Env>()> make;
+};
+
+template <typename E>
+Registration registration() {
+  return {E::kMaxEpisodeSteps, [] { return std::make_unique<E>(); }};
+}
+
+const std::map<std::string, Registration>& registry() {
+  static const std::map<std::string, Registration> table = {
+      {"Pendulum-v1", registration<Pendulum>()},
+      {"MountainCarContinuous-v0", registration<MountainCarContinuous>()},
 #ifdef DDPG_HAVE_MUJOCO  // a build with MuJoCo (Debian's libmujoco-dev): Gymnasium's v4 tasks
-      {"HalfCheetah-v4", [] { return std::make_unique<HalfCheetah>(); }},
-      {"Hopper-v4", [] { return std::make_unique<Hopper>(); }},
-      {"Walker2d-v4", [] { return std::make_unique<Walker2d>(); }},
-      {"InvertedPendulum-v4", [] { return std::make_unique<InvertedPendulum>(); }},
-      {"Reacher-v4", [] { return std::make_unique<Reacher>(); }},
+      {"HalfCheetah-v4", registration<HalfCheetah>()},
+      {"Hopper-v4", registration<Hopper>()},
+      {"Walker2d-v4", registration<Walker2d>()},
+      {"InvertedPendulum-v4", registration<InvertedPendulum>()},
+      {"Reacher-v4", registration<Reacher>()},
 #endif
   };
   return table;
+}
+
+const Registration& find(const std::string& id) {
+  const auto it = registry().find(id);
+  if (it == registry().end()) {
+    std::string known;
+    for (const auto& k : registered_env_ids()) known += (known.empty() ? "" : ", ") + k;
+    throw std::invalid_argument("unknown environment id '" + id + "' (known: " + known + ")");
+  }
+  return it->second;
 }
 
 }  // namespace
@@ -42,14 +63,8 @@ std::vector<std::string> registered_env_ids() {
 
 bool is_registered_env(const std::string& id) { return registry().count(id) > 0; }
 
-std::unique_ptr<Env> make_env(const std::string& id) {
-  const auto it = registry().find(id);
-  if (it == registry().end()) {
-    std::string known;
-    for (const auto& k : registered_env_ids()) known += (known.empty() ? "" : ", ") + k;
-    throw std::invalid_argument("unknown environment id '" + id + "' (known: " + known + ")");
-  }
-  return it->second();
-}
+std::unique_ptr<Env> make_env(const std::string& id) { return find(id).make(); }
+
+int registered_time_limit(const std::string& id) { return find(id).max_episode_steps; }
 
 }  // namespace ddpg

@@ -191,6 +191,10 @@ bool Config::operator==(const Config& other) const {
   return true;
 }
 
+double EpsilonSchedule::operator()(int episode) const {
+  return std::max(minimum, start * std::pow(decay, episode));
+}
+
 Config report_preset() { return Config{}; }
 
 Config paper_preset() {

@@ -13,14 +13,20 @@ namespace ddpg {
 
 namespace fs = std::filesystem;
 
-void write_group_file(const std::string& path, const std::vector<GroupEntry>& runs) {
+void write_group_files(const GroupFiles& group) {
+  const fs::path base = fs::path(group.group_file).parent_path();
   toml::array list;
-  for (const auto& r : runs) list.push_back(toml::table{{"dir", r.dir}, {"config", r.config}});
+  for (const auto& m : group.members) {
+    std::error_code ec;
+    fs::create_directories((base / m.config_file).parent_path(), ec);
+    write_file_atomically((base / m.config_file).string(), to_toml(m.config));
+    list.push_back(toml::table{{"dir", m.dir}, {"config", m.config_file}});
+  }
   toml::table t{{"run", std::move(list)}};
   std::ostringstream os;
   os << "# A batched group of runs: ddpg train --group this-file (see include/ddpg/base/group_file.h)\n"
      << toml::toml_formatter{t} << "\n";
-  write_file_atomically(path, os.str());
+  write_file_atomically(group.group_file, os.str());
 }
 
 std::vector<GroupRun> read_group_file(const std::string& path) {

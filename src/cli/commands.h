@@ -23,6 +23,9 @@ std::vector<Command> add_policy_commands(CLI::App& app);
 std::vector<Command> add_render_commands(CLI::App& app);
 std::vector<Command> add_study_commands(CLI::App& app);
 
+// `ddpg study run-task DIR I` (study_task.cpp): 0, kCheckpointedForRequeue, or 128 + a stop signal.
+int run_study_task(const std::string& dir, int index, const std::atomic<int>* stop_signal);
+
 // SIGINT/SIGTERM: the first sets the returned flag (checkpoint and stop
 // cleanly); a second one exits at once.
 const std::atomic<int>* install_stop_handlers();

@@ -13,6 +13,7 @@
 #include "ddpg/base/errors.h"
 #include "ddpg/base/process.h"
 #include "ddpg/study/study.h"
+#include "ddpg/train/trainer.h"
 
 namespace ddpg::cli {
 namespace {
@@ -101,6 +102,10 @@ int run_study_command(const StudyArgs& args) {
   if (args.device != "cpu" && args.device != "cuda")
     throw UsageError("study --device: '" + args.device + "' is neither cpu nor cuda (the groups spread over every GPU)");
   if (args.device == "cuda") resolve_device("cuda");  // fails with a clear line where there is none
+  options.gpus = build_info().cuda_device_count;
+  options.group_key = group_key;
+  options.check_group_fits = check_group_fits;
+  options.blas = build_info().blas_at_runtime;
   // Batched groups all at once by default (one process each); runs one per core.
   options.jobs = args.jobs > 0 ? args.jobs
                  : options.batched ? 1 << 20

@@ -246,18 +246,15 @@ int run_train(const TrainArgs& args) {
     check_group_fits(config, count, count * config.buffer_size);
     const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
     create_run_directory(dir);
-    std::filesystem::create_directories(std::filesystem::path(dir) / "configs");
-    std::vector<GroupEntry> entries;
+    GroupFiles group{(std::filesystem::path(dir) / "group.toml").string(), {}};
     std::vector<GroupRun> runs;
     for (auto seed : seeds) {
       Config c = config;
       c.seed = seed;
-      const GroupEntry e{fmt::format("seed{}", seed), fmt::format("configs/seed{}.toml", seed)};
-      write_file_atomically((std::filesystem::path(dir) / e.config).string(), to_toml(c));
-      entries.push_back(e);
-      runs.push_back({c, (std::filesystem::path(dir) / e.dir).string()});
+      group.members.push_back({c, fmt::format("seed{}", seed), fmt::format("configs/seed{}.toml", seed)});
+      runs.push_back({c, (std::filesystem::path(dir) / group.members.back().dir).string()});
     }
-    write_group_file((std::filesystem::path(dir) / "group.toml").string(), entries);
+    write_group_files(group);
     return run_group_command(std::move(runs), dir + "/group.toml");
   }
   const std::string run_dir =

@@ -1,28 +1,20 @@
 // `ddpg study`'s planning (study_plan.h).
-#include "study_plan.h"
+#include "ddpg/study/study_plan.h"
 
 #include <algorithm>
 #include <fstream>
 
 #include <fmt/format.h>
 #include <toml++/toml.h>
-#include <torch/cuda.h>
 
-#include "ddpg/train/checkpoint.h"
-#include "ddpg/envs/registry.h"
+#include "ddpg/base/checkpoint_files.h"
 #include "ddpg/base/errors.h"
-#include "ddpg/base/group_file.h"
-#include "ddpg/train/run_directory.h"
 #include "ddpg/base/run_files.h"
-#include "ddpg/train/trainer.h"
+#include "ddpg/base/run_summary.h"
+#include "ddpg/envs/registry.h"
 
 namespace ddpg::study_plan {
 namespace {
-
-long long expected_steps(const Config& c) {
-  if (c.total_timesteps > 0) return c.total_timesteps;
-  return static_cast<long long>(c.warmup_episodes + c.episodes) * make_env(c.env)->spec().max_episode_steps;
-}
 
 Task plan_run(const StudyRun& run, const fs::path& out) {
   Task task;
@@ -56,16 +48,23 @@ Task plan_run(const StudyRun& run, const fs::path& out) {
   return task;
 }
 
-// Batched groups: the unfinished runs grouped by what their update shares,
-// each group's configs (with its device) and group file written into the study.
-std::vector<Unit> group_units(const Study& study, const std::vector<Task*>& todo, const fs::path& out,
-                              const StudyOptions& options) {
+// A run's config file in the study directory, and the config it holds (on `device` where given).
+std::string config_file(const Study& study, const Task& t) { return "configs/" + file_stem(study, t) + ".toml"; }
+Config config_on(const Task& t, const std::string& device) {
+  Config c = t.run->config;
+  if (!device.empty()) c.device = device;
+  return c;
+}
+
+// The unfinished runs grouped by what their update shares (options.group_key), in study order.
+std::vector<std::vector<Task*>> groups_of(const std::vector<Task*>& todo, const StudyOptions& options) {
+  if (!options.group_key) throw std::logic_error("study: batched groups need StudyOptions::group_key");
   std::vector<std::string> keys;
   std::vector<std::vector<Task*>> groups;
   for (Task* t : todo) {
     Config c = t->run->config;
-    c.device = "group";  // assigned below
-    const std::string key = group_key(c);
+    c.device = "group";  // assigned to the group, below
+    const std::string key = options.group_key(c);
     const auto it = std::find(keys.begin(), keys.end(), key);
     if (it == keys.end()) {
       keys.push_back(key);
@@ -74,31 +73,26 @@ std::vector<Unit> group_units(const Study& study, const std::vector<Task*>& todo
       groups[static_cast<std::size_t>(it - keys.begin())].push_back(t);
     }
   }
-  int gpus = 1;
-  if (options.device == "cuda") {
-    gpus = static_cast<int>(torch::cuda::device_count());
-    if (gpus < 1) throw UsageError("study --device cuda: no CUDA device is visible");
-  }
-  std::error_code ec;
+  return groups;
+}
+
+// Batched groups, each one unit on its device (on CUDA the groups take the GPUs in turn).
+std::vector<Unit> group_units(const Study& study, const std::vector<Task*>& todo, const fs::path& out,
+                              const StudyOptions& options) {
+  const auto groups = groups_of(todo, options);
+  if (options.device == "cuda" && options.gpus < 1) throw UsageError("study --device cuda: no CUDA device is visible");
   std::vector<Unit> units;
   for (std::size_t g = 0; g < groups.size(); ++g) {
     Unit u;
     u.name = fmt::format("group{}_{}", g, groups[g].front()->run->config.env);
-    const std::string device = options.device == "cuda" ? fmt::format("cuda:{}", g % static_cast<std::size_t>(gpus))
-                                                        : options.device;
-    Config first = groups[g].front()->run->config;
-    first.device = device;
-    std::int64_t replay = 0;
-    for (const Task* t : groups[g]) replay += t->run->config.buffer_size;
-    check_group_fits(first, static_cast<std::int64_t>(groups[g].size()), replay);  // before any file is written
-    fs::create_directories(out / "groups", ec);
-    std::vector<GroupEntry> entries;
+    u.device = options.device == "cuda" ? fmt::format("cuda:{}", g % static_cast<std::size_t>(options.gpus))
+                                        : options.device;
+    GroupFiles files{(out / "groups" / (u.name + ".toml")).string(), {}};
     for (Task* t : groups[g]) {
-      entries.push_back({"../" + t->run->dir, "../" + write_run_config(study, *t, out, device)});
+      files.members.push_back({config_on(*t, u.device), "../" + t->run->dir, "../" + config_file(study, *t)});
       u.tasks.push_back(t);
     }
-    u.group_file = "groups/" + u.name + ".toml";
-    write_group_file((out / u.group_file).string(), entries);
+    u.group = std::move(files);
     u.log = (out / "logs" / (u.name + ".log")).string();
     units.push_back(std::move(u));
   }
@@ -137,8 +131,14 @@ Plan plan_study(const Study& study, const fs::path& out, const StudyOptions& opt
   if (options.batched || options.device != "cpu") {
     plan.units = group_units(study, todo, out, options);
   } else {
-    for (Task* t : todo)
-      plan.units.push_back({run_name(study, *t), {t}, "", (out / "logs" / (file_stem(study, *t) + ".log")).string()});
+    for (Task* t : todo) {
+      Unit u;
+      u.name = run_name(study, *t);
+      u.tasks = {t};
+      u.config_file = config_file(study, *t);
+      u.log = (out / "logs" / (file_stem(study, *t) + ".log")).string();
+      plan.units.push_back(std::move(u));
+    }
   }
   // Longest first: with N at a time, the last ones to finish are short.
   std::stable_sort(plan.units.begin(), plan.units.end(),
@@ -168,12 +168,28 @@ std::string file_stem(const Study& study, const Task& t) {
   return fmt::format("{}_seed{}", study.arms[static_cast<std::size_t>(t.run->arm)].name, t.run->seed);
 }
 
-std::string write_run_config(const Study& study, const Task& t, const fs::path& out, const std::string& device) {
-  Config c = t.run->config;
-  if (!device.empty()) c.device = device;
-  const std::string file = "configs/" + file_stem(study, t) + ".toml";
-  write_file_atomically((out / file).string(), to_toml(c));
-  return file;
+void materialize(const Study& study, const Plan& plan, const fs::path& out, const StudyOptions& options) {
+  // Every group's fit first: a study that cannot run writes nothing.
+  for (const Unit& u : plan.units) {
+    if (!u.group || !options.check_group_fits) continue;
+    std::int64_t replay = 0;
+    for (const auto& m : u.group->members) replay += m.config.buffer_size;
+    options.check_group_fits(u.group->members.front().config, static_cast<std::int64_t>(u.group->members.size()),
+                             replay);
+  }
+  std::error_code ec;
+  for (const char* d : {"configs", "groups", "logs"}) fs::create_directories(out / d, ec);
+  if (ec) throw Error("cannot create the study's folders in '" + out.string() + "': " + ec.message());
+  for (const Unit& u : plan.units) {
+    if (u.group) write_group_files(*u.group);
+    else write_file_atomically((out / u.config_file).string(), to_toml(config_on(*u.tasks.front(), u.device)));
+  }
+  write_file_atomically((out / "study.toml").string(), study.text);
+}
+
+long long expected_steps(const Config& c) {
+  if (c.total_timesteps > 0) return c.total_timesteps;
+  return static_cast<long long>(c.warmup_episodes + c.episodes) * registered_time_limit(c.env);
 }
 
 std::string last_line_of(const std::string& path) {

@@ -10,8 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "ddpg/base/errors.h"
-#include "ddpg/train/exploration.h"
-#include "ddpg/train/run_directory.h"
+#include "ddpg/base/run_summary.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/base/statistics.h"
 #include "ddpg/study/study.h"

@@ -11,12 +11,11 @@
 
 #include <fmt/format.h>
 
-#include "ddpg/train/build_info.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/base/process.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/study/study.h"
-#include "study_plan.h"
+#include "ddpg/study/study_plan.h"
 
 namespace ddpg {
 namespace {
@@ -25,8 +24,8 @@ using namespace study_plan;
 using Clock = std::chrono::steady_clock;
 
 // The `ddpg train` arguments of a unit; a run's start gets its config file first.
-std::vector<std::string> train_args(const Study& study, const Unit& u, const fs::path& out) {
-  if (!u.group_file.empty()) return {"train", "--group", (out / u.group_file).string()};
+std::vector<std::string> train_args(const Unit& u, const fs::path& out) {
+  if (u.group) return {"train", "--group", u.group->group_file};
   const Task& t = *u.tasks.front();
   const std::string dir = (out / t.run->dir).string();
   if (t.state == RunState::kResume) {
@@ -39,7 +38,7 @@ std::vector<std::string> train_args(const Study& study, const Unit& u, const fs:
     { const DirectoryLock in_use(dir, "run directory"); }  // refuses if a process still writes it
     remove_tree(dir);  // a start that never reached a checkpoint
   }
-  return {"train", "--config", (out / write_run_config(study, t, out)).string(), "--out", dir};
+  return {"train", "--config", (out / u.config_file).string(), "--out", dir};
 }
 
 // A unit's training process while it runs.
@@ -55,13 +54,12 @@ struct Running {
 StudyProgress run_study(const Study& study, const StudyOptions& options) {
   const fs::path out(options.out);
   std::error_code ec;
-  fs::create_directories(out / "logs", ec);
-  fs::create_directories(out / "configs", ec);
+  fs::create_directories(out, ec);
   if (ec) throw Error("cannot create study directory '" + options.out + "': " + ec.message());
   const DirectoryLock lock(options.out, "study directory");
 
   Plan plan = plan_study(study, out, options);
-  write_file_atomically((out / "study.toml").string(), study.text);
+  materialize(study, plan, out, options);
   std::size_t todo = 0;
   for (const auto& u : plan.units) todo += u.tasks.size();
   StudyProgress progress;
@@ -78,7 +76,7 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
             << std::flush;
 
   if (todo > 0 && options.device == "cpu") {
-    const std::string warning = blas_warning(plan, out, build_info().blas_at_runtime);
+    const std::string warning = blas_warning(plan, out, options.blas);
     if (!warning.empty()) std::cerr << warning << "\n" << std::flush;
   }
 
@@ -123,12 +121,12 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
     while (!stopping() && next < plan.units.size() && static_cast<int>(running.size()) < options.jobs) {
       Unit& u = plan.units[next++];
       std::vector<std::string> argv = {options.program};
-      for (auto& a : train_args(study, u, out)) argv.push_back(std::move(a));
+      for (auto& a : train_args(u, out)) argv.push_back(std::move(a));
       // Its own process group: a Ctrl-C reaches the study, which then asks each process to stop.
       // If the study dies, training checkpoints and stops instead of running on unsupervised.
       running.push_back({&u, std::make_unique<ChildProcess>(argv, SpawnOptions{u.log, true, true, false})});
       if (!options.interactive) {
-        if (u.group_file.empty())
+        if (!u.group)
           std::cout << fmt::format("{} {}\n", u.tasks.front()->state == RunState::kResume ? "resume" : "start", u.name);
         else
           std::cout << fmt::format("start {}: {} runs as one batched group\n", u.name, u.tasks.size());

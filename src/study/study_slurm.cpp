@@ -20,15 +20,14 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
-#include "ddpg/train/checkpoint.h"
+#include "ddpg/base/checkpoint_files.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/base/group_file.h"
 #include "ddpg/base/process.h"
-#include "ddpg/train/run_directory.h"
+#include "ddpg/base/run_summary.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/study/study.h"
-#include "ddpg/train/trainer.h"
-#include "study_plan.h"
+#include "ddpg/study/study_plan.h"
 
 namespace ddpg {
 namespace {
@@ -89,9 +88,6 @@ std::string quote(const std::string& s) {
   for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return q + "'";
 }
-
-// Exit status of `ddpg study run-task` after the time-limit warning: checkpointed, please requeue.
-constexpr int kCheckpointedForRequeue = 75;
 
 std::string batch_script(const Study& study, const fs::path& out, std::size_t tasks, const StudyOptions& o,
                          const SlurmOptions& s) {
@@ -160,7 +156,7 @@ SlurmSubmission submit_study_to_slurm(const Study& study, const StudyOptions& op
                                    options.out, job, job));
 
   const Plan plan = plan_study(study, out, options);
-  write_file_atomically((out / "study.toml").string(), study.text);
+  materialize(study, plan, out, options);
   SlurmSubmission sub;
   sub.done = plan.done;
   if (plan.units.empty()) return sub;
@@ -169,11 +165,11 @@ SlurmSubmission submit_study_to_slurm(const Study& study, const StudyOptions& op
   toml::array list;
   for (const auto& u : plan.units) {
     toml::table t{{"name", u.name}};
-    if (!u.group_file.empty()) {
-      t.insert("group", u.group_file);
+    if (u.group) {
+      t.insert("group", fs::relative(u.group->group_file, out).string());
     } else {
       t.insert("run", u.tasks.front()->run->dir);
-      t.insert("config", write_run_config(study, *u.tasks.front(), out));
+      t.insert("config", u.config_file);
     }
     list.push_back(std::move(t));
     sub.runs += u.tasks.size();
@@ -195,7 +191,7 @@ SlurmSubmission submit_study_to_slurm(const Study& study, const StudyOptions& op
   return sub;
 }
 
-int run_study_task(const std::string& dir, int index, const std::atomic<int>* stop_signal) {
+SlurmTask read_slurm_task(const std::string& dir, int index) {
   const fs::path out(dir);
   const std::string list = (out / "slurm" / "tasks.toml").string();
   toml::table t;
@@ -208,47 +204,14 @@ int run_study_task(const std::string& dir, int index, const std::atomic<int>* st
   if (!tasks || index < 0 || static_cast<std::size_t>(index) >= tasks->size())
     throw UsageError(fmt::format("study run-task: {} has no task {}", list, index));
   const toml::table& task = *tasks->get(static_cast<std::size_t>(index))->as_table();
-  // Slurm gives the task its CPUs; LibTorch's threads follow.
-  const char* cpus = std::getenv("SLURM_CPUS_PER_TASK");
-  const int threads = cpus && std::atoi(cpus) > 0 ? std::atoi(cpus) : 1;
-  TrainOptions options;
-  options.stop_signal = stop_signal;
-  print_resume_messages(options.observer);
-  int stopped = 0;
+  SlurmTask unit;
   if (const auto group = task["group"].value<std::string>()) {
-    std::vector<GroupRun> runs = read_group_file((out / *group).string());
-    for (auto& r : runs) r.config.threads = threads;
-    for (const auto& r : train_group(runs, options)) stopped = std::max(stopped, r.stopped_by_signal);
+    unit.group_file = (out / *group).string();
   } else {
-    const std::string run = (out / task["run"].value_or(std::string())).string();
-    Config config = load_config_file((out / task["config"].value_or(std::string())).string());
-    config.threads = threads;
-    std::error_code ec;
-    const bool resumable = fs::exists(fs::path(run) / "config.toml", ec) &&
-                           find_latest_checkpoint((fs::path(run) / "checkpoints").string()).latest.has_value();
-    options.observer.on_episode = [](int, const EpisodeRecord& r) {
-      if ((r.episode + 1) % 10 == 0) std::cout << fmt::format("episode {}  return {:.2f}\n", r.episode + 1, r.episode_return) << std::flush;
-    };
-    TrainResult r;
-    if (resumable) {
-      std::cout << "ddpg: resuming " << run << "\n";
-      r = resume(run, config, options);
-    } else {
-      if (fs::exists(run, ec)) {
-        { const DirectoryLock in_use(run, "run directory"); }  // refuses if a process still writes it
-        remove_tree(run);  // a start that never reached a checkpoint
-      }
-      std::cout << "ddpg: starting " << run << "\n";
-      r = train(config, run, options);
-    }
-    stopped = r.stopped_by_signal;
-    if (!stopped) std::cout << "ddpg: " << run << (r.already_complete ? " was finished already\n" : " finished\n");
+    unit.run_dir = (out / task["run"].value_or(std::string())).string();
+    unit.config = (out / task["config"].value_or(std::string())).string();
   }
-  if (stopped == SIGUSR1) {
-    std::cout << "ddpg: checkpointed at the time-limit warning (SIGUSR1)\n";
-    return kCheckpointedForRequeue;
-  }
-  return stopped ? 128 + stopped : 0;
+  return unit;
 }
 
 std::string study_status(const Study& study, const std::string& dir) {

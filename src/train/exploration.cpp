@@ -55,9 +55,6 @@ void GaussianNoise::sample(Rng& rng, double* out) {
   for (std::size_t i = 0; i < size_; ++i) out[i] = sigma_ * rng.normal();
 }
 
-double EpsilonSchedule::operator()(int episode) const {
-  return std::max(minimum, start * std::pow(decay, episode));
-}
 
 std::unique_ptr<ExplorationNoise> make_noise(const Config& c, std::size_t action_size) {
   if (c.noise == "ou")

@@ -4,18 +4,12 @@
 #include <filesystem>
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
 #include "ddpg/base/errors.h"
 #include "ddpg/policy/policy.h"
 
 namespace ddpg {
-
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunSummary, env, noise, seed, episodes, total_steps,
-                                                final_test_returns, final_test_mean, final_test_std, wall_seconds,
-                                                train_steps_per_second, device, threads, blas, best_test_mean,
-                                                best_after_episode, best_total_steps)
 
 namespace {
 
@@ -25,15 +19,6 @@ const std::vector<std::string> kEvalColumns = {"after_episode", "total_steps", "
                                                "return", "length", "terminated"};
 
 }  // namespace
-
-RunSummary read_run_summary(const std::string& run_dir) {
-  const std::string file = (std::filesystem::path(run_dir) / "summary.json").string();
-  try {
-    return nlohmann::json::parse(read_text_file(file)).get<RunSummary>();
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(fmt::format("{}: unreadable ({})", file, e.what()));
-  }
-}
 
 RunDirectory RunDirectory::create(const std::string& dir, const Config& config) {
   RunDirectory d(dir);
@@ -83,7 +68,7 @@ void RunDirectory::finish(const DDPG& agent, const ActionMap& actions, const Pol
                           const RunSummary& summary) {
   agent.save(path("agent.pt"));
   export_actor(agent.actor, actions, metadata, path("actor.pt"));
-  write_file_atomically(path("summary.json"), nlohmann::json(summary).dump(2) + "\n");
+  write_run_summary(dir_, summary);
 }
 
 void RunDirectory::save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata) {

@@ -5,7 +5,7 @@
 namespace ddpg {
 
 HalfCheetah::HalfCheetah()
-    : MujocoEnv("HalfCheetah-v4", "half_cheetah.xml", 5, 17, 1000, 4800.0, "gymnasium/envs/mujoco/half_cheetah_v4.py") {}
+    : MujocoEnv("HalfCheetah-v4", "half_cheetah.xml", 5, 17, kMaxEpisodeSteps, 4800.0, "gymnasium/envs/mujoco/half_cheetah_v4.py") {}
 
 void HalfCheetah::observe_double(double* o) const {
   // exclude_current_positions_from_observation: qpos without x, then qvel.

@@ -5,7 +5,7 @@
 namespace ddpg {
 
 Hopper::Hopper()
-    : MujocoEnv("Hopper-v4", "hopper.xml", 4, 11, 1000, 3800.0, "gymnasium/envs/mujoco/hopper_v4.py") {}
+    : MujocoEnv("Hopper-v4", "hopper.xml", 4, 11, kMaxEpisodeSteps, 3800.0, "gymnasium/envs/mujoco/hopper_v4.py") {}
 
 void Hopper::observe_double(double* o) const {
   std::copy(qpos() + 1, qpos() + nq(), o);

@@ -6,7 +6,7 @@
 namespace ddpg {
 
 InvertedPendulum::InvertedPendulum()
-    : MujocoEnv("InvertedPendulum-v4", "inverted_pendulum.xml", 2, 4, 1000, 950.0,
+    : MujocoEnv("InvertedPendulum-v4", "inverted_pendulum.xml", 2, 4, kMaxEpisodeSteps, 950.0,
                 "gymnasium/envs/mujoco/inverted_pendulum_v4.py") {}
 
 void InvertedPendulum::observe_double(double* o) const {

@@ -6,7 +6,7 @@
 namespace ddpg {
 
 Reacher::Reacher()
-    : MujocoEnv("Reacher-v4", "reacher.xml", 2, 11, 50, -3.75, "gymnasium/envs/mujoco/reacher_v4.py"),
+    : MujocoEnv("Reacher-v4", "reacher.xml", 2, 11, kMaxEpisodeSteps, -3.75, "gymnasium/envs/mujoco/reacher_v4.py"),
       fingertip_(body_id("fingertip")),
       target_(body_id("target")) {}
 

@@ -6,7 +6,7 @@ namespace ddpg {
 
 // Walker2d-v4 registers no reward threshold.
 Walker2d::Walker2d()
-    : MujocoEnv("Walker2d-v4", "walker2d.xml", 4, 17, 1000, std::nullopt, "gymnasium/envs/mujoco/walker2d_v4.py") {}
+    : MujocoEnv("Walker2d-v4", "walker2d.xml", 4, 17, kMaxEpisodeSteps, std::nullopt, "gymnasium/envs/mujoco/walker2d_v4.py") {}
 
 void Walker2d::observe_double(double* o) const {
   std::copy(qpos() + 1, qpos() + nq(), o);

@@ -74,6 +74,13 @@ struct Config {
   bool operator!=(const Config& other) const { return !(*this == other); }
 };
 
+// The noise weight eps_k = max(eps_min, eps_start * decay^k) for training episode k (0-based):
+// the report's Fig. 3 (0.9 at k = 0, the floor 0.05 from k = 57).
+struct EpsilonSchedule {
+  double start, decay, minimum;
+  double operator()(int episode) const;
+};
+
 Config report_preset();
 Config paper_preset();
 Config cleanrl_preset();

@@ -9,15 +9,27 @@
 #include <string>
 #include <vector>
 
-#include "ddpg/train/trainer.h"
+#include "ddpg/base/config.h"
 
 namespace ddpg {
 
-struct GroupEntry {
-  std::string dir, config;  // as written in the file
+// One run of a group: its config and directory.
+struct GroupRun {
+  Config config;
+  std::string dir;
 };
 
-void write_group_file(const std::string& path, const std::vector<GroupEntry>& runs);
+// A batched group as files, before they are written: each run's config and where it goes.
+struct GroupFiles {
+  std::string group_file;  // the group file's path
+  struct Member {
+    Config config;
+    std::string dir, config_file;  // relative to the group file's directory
+  };
+  std::vector<Member> members;
+};
+// Writes every member's config file, then the group file that lists them (each whole or not at all).
+void write_group_files(const GroupFiles& group);
 // The runs with their configs loaded; UsageError naming the file and what is wrong.
 std::vector<GroupRun> read_group_file(const std::string& path);
 

@@ -33,6 +33,7 @@
 // stats.json, stats.md and figures/.
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -85,9 +86,18 @@ struct StudyOptions {
   std::string program;  // the ddpg executable to run `train` with
   // "cpu" (each run its own process) or "cuda": runs that share their shapes and
   // update (group_key) train as batched groups, one process each, spread over
-  // every visible GPU. `batched` groups them on the CPU too.
+  // the `gpus` visible GPUs. `batched` groups them on the CPU too.
   std::string device = "cpu";
+  int gpus = 0;
   bool batched = false;
+  // What the training layer knows and the study does not (the CLI fills them in; train/group.h):
+  // the keys of a config that the runs of one batched group share, as one text,
+  std::function<std::string(const Config&)> group_key;
+  // a refusal (UsageError) of a group of `runs` runs holding `replay` transitions that this machine
+  // cannot hold, called before any file of the group is written,
+  std::function<void(const Config&, std::int64_t runs, std::int64_t replay)> check_group_fits;
+  // and the BLAS kernel this process computes with (finished runs of another one are other draws).
+  std::string blas;
   bool interactive = false;
   const std::atomic<int>* stop_signal = nullptr;
   int wake_fd = -1;  // readable when stop_signal was set (so that waiting wakes at once)
@@ -117,11 +127,17 @@ struct SlurmSubmission {
 // options (its message), a job of this directory still queued, a directory of another study.
 SlurmSubmission submit_study_to_slurm(const Study& study, const StudyOptions& options, const SlurmOptions& slurm);
 
-// `ddpg study run-task DIR I`, what array task I runs: trains its unit,
-// resuming from checkpoints and skipping what is finished. 75 when the
-// time-limit warning (SIGUSR1) stopped it after a checkpoint (the script
-// requeues it), 128 + the signal for another stop.
-int run_study_task(const std::string& dir, int index, const std::atomic<int>* stop_signal);
+// `ddpg study run-task DIR I` (src/cli/study_task.cpp) trains array task I's unit, resuming from
+// checkpoints and skipping what is finished, and exits with this status when the time-limit warning
+// (SIGUSR1) stopped it after a checkpoint: the batch script then requeues it.
+inline constexpr int kCheckpointedForRequeue = 75;
+// Array task I's unit, from DIR/slurm/tasks.toml: a group file, or one run's directory and config
+// file (absolute paths). UsageError naming the file when it has no task I.
+struct SlurmTask {
+  std::string group_file;       // a batched group's; else "":
+  std::string run_dir, config;  // one run's
+};
+SlurmTask read_slurm_task(const std::string& dir, int index);
 
 // `ddpg study status DIR`: per arm, runs done, running, pending and failed,
 // from the run directories (and squeue for a Slurm study), with each failure's last log line.

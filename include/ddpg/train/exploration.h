@@ -64,13 +64,6 @@ class GaussianNoise final : public ExplorationNoise {
   double sigma_;
 };
 
-// eps_k = max(eps_min, eps_start * decay^k) for training episode k (0-based):
-// the report's Fig. 3 (0.9 at k = 0, the floor 0.05 from k = 57).
-struct EpsilonSchedule {
-  double start, decay, minimum;
-  double operator()(int episode) const;
-};
-
 // The noise named by config.noise ("ou" or "gauss").
 std::unique_ptr<ExplorationNoise> make_noise(const Config& config, std::size_t action_size);
 

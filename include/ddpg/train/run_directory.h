@@ -8,6 +8,7 @@
 
 #include "ddpg/train/checkpoint.h"
 #include "ddpg/base/config.h"
+#include "ddpg/base/run_summary.h"
 #include "ddpg/agent/ddpg.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/base/run_files.h"
@@ -16,29 +17,6 @@ namespace ddpg {
 
 class ActionMap;
 struct PolicyMetadata;
-
-// summary.json
-struct RunSummary {
-  std::string env, noise;
-  std::uint64_t seed = 0;
-  int episodes = 0;
-  std::int64_t total_steps = 0;
-  std::vector<double> final_test_returns;
-  double final_test_mean = 0, final_test_std = 0;
-  double wall_seconds = 0, train_steps_per_second = 0;
-  std::string device;
-  int threads = 1;
-  // The BLAS build and the kernel it chose for this CPU (OpenBLAS's config string). OpenBLAS picks its
-  // kernels per CPU model, and another kernel rounds the products differently: the same seed then trains
-  // another run (README, "Determinism"). Empty in runs written before it was recorded.
-  std::string blas{};
-  // keep_best: the best noise-free test mean and the training episode (0-based) after which it came; -1: not kept.
-  double best_test_mean = 0;
-  int best_after_episode = -1;
-  std::int64_t best_total_steps = 0;
-};
-// A finished run's summary.json; Error naming the file when it is missing or unreadable.
-RunSummary read_run_summary(const std::string& run_dir);
 
 // One training episode: a row of episodes.csv.
 struct EpisodeRecord {

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "ddpg/base/config.h"
+#include "ddpg/base/group_file.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/train/run_directory.h"
 
@@ -71,12 +72,8 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options);
 Config load_run_config(const std::string& run_dir);
 
-// One run of a group: its config and directory. A directory with a valid
-// checkpoint resumes from it, a finished one is left alone, any other starts afresh.
-struct GroupRun {
-  Config config;
-  std::string dir;
-};
+// A group's runs (base/group_file.h): a directory with a valid checkpoint resumes
+// from it, a finished one is left alone, any other starts afresh.
 // Trains the runs as one batched group on configs[0].device. They must agree
 // in everything the update shares (group_key()). Results in the runs' order.
 std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const TrainOptions& options);

@@ -8,6 +8,7 @@ namespace ddpg {
 
 class HalfCheetah final : public MujocoEnv {
  public:
+  static constexpr int kMaxEpisodeSteps = 1000;  // Gymnasium's registration
   static constexpr double kForwardRewardWeight = 1.0;
   static constexpr double kCtrlCostWeight = 0.1;
   static constexpr double kResetNoiseScale = 0.1;

@@ -10,6 +10,7 @@ namespace ddpg {
 
 class Hopper final : public MujocoEnv {
  public:
+  static constexpr int kMaxEpisodeSteps = 1000;  // Gymnasium's registration
   static constexpr double kForwardRewardWeight = 1.0;
   static constexpr double kCtrlCostWeight = 1e-3;
   static constexpr double kHealthyReward = 1.0;

@@ -9,6 +9,7 @@ namespace ddpg {
 
 class InvertedPendulum final : public MujocoEnv {
  public:
+  static constexpr int kMaxEpisodeSteps = 1000;  // Gymnasium's registration
   InvertedPendulum();
   void observe_double(double* observation) const override;
 

@@ -11,6 +11,7 @@ namespace ddpg {
 
 class MountainCarContinuous final : public Env {
  public:
+  static constexpr int kMaxEpisodeSteps = 999;  // Gymnasium's registration
   static constexpr double kMinAction = -1.0;
   static constexpr double kMaxAction = 1.0;
   static constexpr double kMinPosition = -1.2;

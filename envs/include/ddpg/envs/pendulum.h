@@ -7,6 +7,7 @@ namespace ddpg {
 
 class Pendulum final : public Env {
  public:
+  static constexpr int kMaxEpisodeSteps = 200;  // Gymnasium's registration
   static constexpr double kMaxSpeed = 8.0;
   static constexpr double kMaxTorque = 2.0;
   static constexpr double kDt = 0.05;

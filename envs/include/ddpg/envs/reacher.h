@@ -14,6 +14,7 @@ namespace ddpg {
 
 class Reacher final : public MujocoEnv {
  public:
+  static constexpr int kMaxEpisodeSteps = 50;  // Gymnasium's registration
   Reacher();
   void observe_double(double* observation) const override;
 
