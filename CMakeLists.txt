@@ -114,7 +114,10 @@ set_target_properties(ddpg_study PROPERTIES EXPORT_NAME study POSITION_INDEPENDE
 # ddpg_core: the agent (networks, state, updates), training, policies: LibTorch.
 add_library(ddpg_core SHARED
   src/agent/networks.cpp
-  src/agent/ddpg.cpp
+  src/agent/agent_state.cpp
+  src/agent/adam_interop.cpp
+  src/agent/update.cpp
+  src/agent/reference_update.cpp
   src/agent/cpu_engine.cpp
   src/agent/batched_ddpg.cpp
   src/agent/cuda_graph.cpp

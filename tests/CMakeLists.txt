@@ -26,7 +26,7 @@ add_executable(ddpg_tests
   networks_test.cpp
   replay_buffer_test.cpp
   exploration_test.cpp
-  ddpg_test.cpp
+  reference_update_test.cpp
   policy_test.cpp
   statistics_test.cpp
   cpu_engine_test.cpp

@@ -1,11 +1,13 @@
 #pragma once
-// Helpers of the agent tests (cpu_engine_test, batched_ddpg_test, cuda_test).
+// Helpers of the agent tests (ddpg_test, cpu_engine_test, batched_ddpg_test, cuda_test).
 #include <memory>
 #include <vector>
 
 #include <torch/torch.h>
 
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/agent_state.h"
+#include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/agent/update.h"
 #include "ddpg/base/seeding.h"
 
 namespace ddpg::test {
@@ -36,8 +38,8 @@ inline torch::Tensor flat(const torch::nn::Module& m) {
 }
 
 // All four networks: actor, critic, actor target, critic target.
-inline std::vector<torch::Tensor> nets(const DDPG& a) {
-  return {flat(*a.actor), flat(*a.critic), flat(*a.actor_target), flat(*a.critic_target)};
+inline std::vector<torch::Tensor> nets(const AgentState& a) {
+  return {flat(*a.actor()), flat(*a.critic()), flat(*a.actor_target()), flat(*a.critic_target())};
 }
 
 // The report preset with this seed, on the reference path.
@@ -48,10 +50,27 @@ inline Config reference_config(std::uint64_t seed) {
   return c;
 }
 
-// A single run's agent on the CPU, built as the trainer builds it (its seed's init stream).
-inline std::unique_ptr<DDPG> agent_of(const Config& c, int obs, int act) {
-  torch::manual_seed(derive_seed(c.seed, kTorchInit));
-  return std::make_unique<DDPG>(c, obs, act, torch::kCPU);
+// A single run's agent on the CPU, as the trainer starts it (its seed's init stream).
+inline std::unique_ptr<AgentState> agent_of(const Config& c, int obs, int act) {
+  return initial_state(c, obs, act, torch::kCPU);
+}
+
+// The batched agent of these configs, each agent starting as its single run does.
+inline std::unique_ptr<BatchedDDPG> batched(const std::vector<Config>& configs, int obs, int act, torch::Device device,
+                                            GraphOptions graphs = {}) {
+  std::vector<std::unique_ptr<AgentState>> starts;
+  std::vector<const AgentState*> views;
+  for (const auto& c : configs) {
+    starts.push_back(agent_of(c, obs, act));
+    views.push_back(starts.back().get());
+  }
+  return std::make_unique<BatchedDDPG>(views, device, std::move(graphs));
+}
+
+// A minibatch as the rows Update::minibatch() takes: s, a, r, s', terminal.
+inline void put_rows(const Batch& b, float* rows) {
+  const auto packed = torch::cat({b.states, b.actions, b.rewards, b.next_states, b.terminals}, 1).contiguous();
+  std::copy_n(packed.data_ptr<float>(), packed.numel(), rows);
 }
 
 }  // namespace ddpg::test

@@ -8,7 +8,7 @@
 
 #include "ddpg/agent/batched_ddpg.h"
 #include "ddpg/agent/cuda_graph.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/reference_update.h"
 #include "ddpg/base/seeding.h"
 #include "agents.h"
 
@@ -27,10 +27,7 @@ std::vector<Batch> batches(int count, int n, int obs, int act, std::uint64_t see
   return out;
 }
 
-void put_rows(const Batch& b, float* rows) {
-  const auto packed = torch::cat({b.states, b.actions, b.rewards, b.next_states, b.terminals}, 1).contiguous();
-  std::copy_n(packed.data_ptr<float>(), packed.numel(), rows);
-}
+using test::put_rows;
 
 TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
   // Three agents of 50 parameters: agent 1 steps twice, agent 0 once, agent 2 never.
@@ -76,17 +73,19 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
     c.batch_size = 64;
     const int obs = 3, act = paper ? 2 : 1, updates = 10;
     auto reference = test::agent_of(c, obs, act);
-    BatchedDDPG batched({c}, obs, act, torch::kCPU);
+    ReferenceUpdate reference_update(*reference);
+    auto batched_ptr = test::batched({c}, obs, act, torch::kCPU);
+    BatchedDDPG& batched = *batched_ptr;
     auto copy = test::agent_of(c, obs, act);
     batched.copy_agent(0, *copy);
     const auto start = test::nets(*reference);
     for (int i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*copy)[static_cast<std::size_t>(i)], start[static_cast<std::size_t>(i)]))
         << "agent 0 does not start from its seed's weights";
     for (const auto& b : batches(updates, c.batch_size, obs, act, 11)) {
-      reference->update(b);
-      put_rows(b, batched.minibatch_rows(0));
+      reference_update.update(b);
+      put_rows(b, batched.minibatch(0));
       batched.update({true});
-      const UpdateStats r = reference->take_update_stats(), s = batched.take_update_stats(0);
+      const UpdateStats r = reference_update.take_update_stats(0), s = batched.take_update_stats(0);
       EXPECT_EQ(s.updates, 1);
       EXPECT_NEAR(s.critic_loss, r.critic_loss, 1e-4 * (1 + std::abs(r.critic_loss)));
       EXPECT_NEAR(s.actor_loss, r.actor_loss, 1e-4 * (1 + std::abs(r.actor_loss)));
@@ -99,7 +98,7 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
       const double moved = (ref[i] - start[i]).norm().item<double>();
       EXPECT_LE(apart, 2.5e-3 * moved + 6 * updates * kU * ref[i].norm().item<double>()) << "network " << i;
     }
-    EXPECT_EQ(adam_state(*copy->critic_optimizer, copy->critic->linear1->weight).step(), updates);
+    EXPECT_EQ(copy->critic_adam().step, updates);
   }
 }
 
@@ -108,12 +107,12 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
 TEST(BatchedDDPG, AgentsNeverMix) {
   const int obs = 3, act = 1;
   const std::vector<Config> three = {test::reference_config(1), test::reference_config(2), test::reference_config(3)};
-  BatchedDDPG group(three, obs, act, torch::kCPU);
-  BatchedDDPG alone({test::reference_config(2)}, obs, act, torch::kCPU);
+  auto group_ptr = test::batched(three, obs, act, torch::kCPU), alone_ptr = test::batched({test::reference_config(2)}, obs, act, torch::kCPU);
+  BatchedDDPG &group = *group_ptr, &alone = *alone_ptr;
   const auto data = batches(3 * 6, three[0].batch_size, obs, act, 12);
   for (int u = 0; u < 6; ++u) {
-    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], group.minibatch_rows(k));
-    put_rows(data[static_cast<std::size_t>(3 * u + 1)], alone.minibatch_rows(0));
+    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], group.minibatch(k));
+    put_rows(data[static_cast<std::size_t>(3 * u + 1)], alone.minibatch(0));
     group.update({u % 2 == 0, true, false});  // agent 0 every other step, agent 2 never
     alone.update({true});
   }
@@ -126,11 +125,11 @@ TEST(BatchedDDPG, AgentsNeverMix) {
   auto start = test::agent_of(test::reference_config(3), obs, act), now = test::agent_of(test::reference_config(3), obs, act);
   group.copy_agent(2, *now);
   for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*now)[i], test::nets(*start)[i]));
-  EXPECT_EQ(adam_state(*now->actor_optimizer, now->actor->linear1->weight).step(), 0);
+  EXPECT_EQ(now->actor_adam().step, 0);
   EXPECT_EQ(group.take_update_stats(2).updates, 0);
   auto zero = test::agent_of(test::reference_config(1), obs, act);
   group.copy_agent(0, *zero);
-  EXPECT_EQ(adam_state(*zero->critic_optimizer, zero->critic->linear2->bias).step(), 3);
+  EXPECT_EQ(zero->critic_adam().step, 3);
 }
 
 // A sweep trains as one group: agents that differ in actor_lr, critic_lr and tau
@@ -143,14 +142,15 @@ TEST(BatchedDDPG, AMixedGroupTrainsEachAgentAsItTrainsAlone) {
   mixed[1].actor_lr *= 3;
   mixed[2].critic_lr *= 3;
   mixed[3].tau *= 5;
-  BatchedDDPG group(mixed, obs, act, torch::kCPU);
+  auto group_ptr = test::batched(mixed, obs, act, torch::kCPU);
+  BatchedDDPG& group = *group_ptr;
   std::vector<std::unique_ptr<BatchedDDPG>> alone;
-  for (const auto& c : mixed) alone.push_back(std::make_unique<BatchedDDPG>(std::vector<Config>{c}, obs, act, torch::kCPU));
+  for (const auto& c : mixed) alone.push_back(test::batched({c}, obs, act, torch::kCPU));
   const auto data = batches(updates, mixed[0].batch_size, obs, act, 14);
   for (int u = 0; u < updates; ++u) {
     for (std::int64_t k = 0; k < 4; ++k) {
-      put_rows(data[static_cast<std::size_t>(u)], group.minibatch_rows(k));  // the same data: only the values differ
-      put_rows(data[static_cast<std::size_t>(u)], alone[static_cast<std::size_t>(k)]->minibatch_rows(0));
+      put_rows(data[static_cast<std::size_t>(u)], group.minibatch(k));  // the same data: only the values differ
+      put_rows(data[static_cast<std::size_t>(u)], alone[static_cast<std::size_t>(k)]->minibatch(0));
       alone[static_cast<std::size_t>(k)]->update({true});
     }
     group.update({true, true, true, true});
@@ -173,41 +173,47 @@ TEST(BatchedDDPG, AMixedGroupTrainsEachAgentAsItTrainsAlone) {
   }
 }
 
-TEST(BatchedDDPG, AnAgentMovesToAnOrdinaryAgentAndBack) {
+TEST(BatchedDDPG, AnAgentMovesToAnAgentStateAndBack) {
   const int obs = 2, act = 1;
   Config c = test::reference_config(5);
   c.env = "MountainCarContinuous-v0";
-  BatchedDDPG group({c, test::reference_config(6)}, obs, act, torch::kCPU);
+  c.actor_lr = 2e-3;  // agent 0's own, which its state must carry
+  auto group_ptr = test::batched({c, test::reference_config(6)}, obs, act, torch::kCPU);
+  BatchedDDPG& group = *group_ptr;
   for (const auto& b : batches(2, c.batch_size, obs, act, 13)) {
-    put_rows(b, group.minibatch_rows(0));
-    put_rows(b, group.minibatch_rows(1));
+    put_rows(b, group.minibatch(0));
+    put_rows(b, group.minibatch(1));
     group.update({true, true});
   }
   auto out = test::agent_of(c, obs, act);
   group.copy_agent(0, *out);
+  EXPECT_EQ(out->actor_adam().lr, 2e-3);
   // Into agent 1's place, then out again: everything the checkpoint holds comes back.
   group.load_agent(1, *out);
-  auto back = test::agent_of(test::reference_config(7), obs, act);
-  group.copy_agent(1, *back);
-  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*back)[i], test::nets(*out)[i]));
-  for (const auto* p : {&back->critic->linear1->weight, &back->critic->linear3->bias}) {
-    const auto& s = adam_state(*back->critic_optimizer, *p);
-    const auto& t = adam_state(*out->critic_optimizer, p == &back->critic->linear1->weight ? out->critic->linear1->weight
-                                                                                         : out->critic->linear3->bias);
-    EXPECT_EQ(s.step(), 2);
-    EXPECT_TRUE(torch::equal(s.exp_avg(), t.exp_avg()));
-    EXPECT_TRUE(torch::equal(s.exp_avg_sq(), t.exp_avg_sq()));
+  const AgentState& back = group.agent(1);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(back)[i], test::nets(*out)[i]));
+  for (const auto* adam : {&back.critic_adam(), &back.actor_adam()}) {
+    const AdamState& want = adam == &back.critic_adam() ? out->critic_adam() : out->actor_adam();
+    EXPECT_EQ(adam->step, 2);
+    for (std::size_t p = 0; p < adam->exp_avg.size(); ++p) {
+      EXPECT_TRUE(torch::equal(adam->exp_avg[p], want.exp_avg[p]));
+      EXPECT_TRUE(torch::equal(adam->exp_avg_sq[p], want.exp_avg_sq[p]));
+    }
   }
-  EXPECT_EQ(back->update_sums().count, 2);
-  EXPECT_EQ(back->update_sums().critic_loss.item<float>(), out->update_sums().critic_loss.item<float>());
+  EXPECT_EQ(back.sums().count, 2);
+  EXPECT_EQ(back.sums().critic_loss.item<float>(), out->sums().critic_loss.item<float>());
+  EXPECT_EQ(back.actor_adam().lr, test::reference_config(6).actor_lr) << "agent 1 keeps its own learning rate";
 }
 
 
 TEST(BatchedDDPG, DeclinesBatchNormNamingWhy) {
   Config c = paper_preset();
-  EXPECT_EQ(BatchedDDPG::unsupported(c), "it does not compute batch normalization (batch_norm = true)");
+  EXPECT_EQ(BatchedDDPG::declines(actor_spec(c, 3, 1), critic_spec(c, 3, 1)),
+            "it does not compute batch normalization (batch_norm = true)");
+  EXPECT_EQ(choose_update(c, torch::kCPU, /*group=*/true).path, UpdatePath::kReference);
   c.batch_norm = false;
-  EXPECT_EQ(BatchedDDPG::unsupported(c), "");
+  EXPECT_EQ(BatchedDDPG::declines(actor_spec(c, 3, 1), critic_spec(c, 3, 1)), "");
+  EXPECT_EQ(choose_update(c, torch::kCPU, /*group=*/true).path, UpdatePath::kBatched);
 }
 
 // ---- the capture and its fallback, with a stand-in for CUDA's graph API -----------------------
@@ -252,11 +258,12 @@ Trained train_three(std::optional<StandInGraphs::Fault> fault) {
   GraphOptions g;
   g.warn = [&out](const std::string& m) { out.warnings.push_back(m); };
   if (fault) g.api = [f = *fault, &out] { return std::make_unique<StandInGraphs>(f, &out.captures); };
-  BatchedDDPG agents(configs, 3, 1, torch::kCPU, g);
+  auto agents_ptr = test::batched(configs, 3, 1, torch::kCPU, g);
+  BatchedDDPG& agents = *agents_ptr;
   const auto data = batches(3 * 8, 32, 3, 1, 7);
   std::vector<float> obs = {0.1f, -0.2f, 0.3f, 0.5f, 0.4f, -1.0f, 0.0f, 0.9f, 0.2f}, acts(3);
   for (int u = 0; u < 8; ++u) {
-    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], agents.minibatch_rows(k));
+    for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], agents.minibatch(k));
     agents.update({true, u % 3 != 1, u > 2});
     agents.act(obs.data(), acts.data());
     obs[0] = acts[0];

@@ -24,7 +24,7 @@
 #include <sstream>
 
 #include "ddpg/agent/cpu_engine.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/reference_update.h"
 #include "agents.h"
 
 namespace ddpg {
@@ -83,14 +83,14 @@ class CpuEngine : public ::testing::Test {
 };
 
 TEST_F(CpuEngine, RunsOnThisBuildAndSaysWhyNotWhenItDoesNot) {
-  DDPG agent(Config{}, 3, 1, torch::kCPU);
-  EXPECT_TRUE(agent.uses_cpu_engine()) << "the CPU engine must run on this build: " << agent.engine_reason()
-                                       << " (" << cpu_engine_build_description() << ")";
+  const UpdateChoice engine = choose_update(Config{}, torch::kCPU);
+  EXPECT_EQ(engine.path, UpdatePath::kCpuEngine) << "the CPU engine must run on this build: " << engine.why << " ("
+                                                 << cpu_engine_build_description() << ")";
   Config reference;
   reference.engine = "reference";
-  DDPG ref(reference, 3, 1, torch::kCPU);
-  EXPECT_FALSE(ref.uses_cpu_engine());
-  EXPECT_NE(ref.engine_reason().find("engine = \"reference\""), std::string::npos) << ref.engine_reason();
+  const UpdateChoice ref = choose_update(reference, torch::kCPU);
+  EXPECT_EQ(ref.path, UpdatePath::kReference);
+  EXPECT_NE(ref.why.find("engine = \"reference\""), std::string::npos) << ref.why;
 }
 
 TEST_F(CpuEngine, OneLayerForwardWithinTheRoundingBudget) {
@@ -256,24 +256,25 @@ struct SideBySide {
 };
 
 SideBySide train_side_by_side(Config c, int obs, int act, int updates, const Config* engine_config = nullptr) {
-  Config e = engine_config ? *engine_config : c;
-  e.engine = "auto";
-  c.engine = "reference";
+  const Config e = engine_config ? *engine_config : c;
   torch::manual_seed(3);
-  DDPG engine(e, obs, act, torch::kCPU);
+  AgentState engine_state(e, obs, act, torch::kCPU);
   torch::manual_seed(3);
-  DDPG reference(c, obs, act, torch::kCPU);
-  EXPECT_TRUE(engine.uses_cpu_engine());
+  AgentState reference_state(c, obs, act, torch::kCPU);
+  EXPECT_EQ(ddpg::CpuEngine::declines(engine_state.actor()->spec, engine_state.critic()->spec, torch::kCPU), "");
+  ddpg::CpuEngine engine(engine_state);
+  ReferenceUpdate reference(reference_state);
   SideBySide out;
-  out.start = test::nets(reference);
+  out.start = test::nets(reference_state);
   for (const auto& b : random_batches(updates, c.batch_size, obs, act)) {
-    engine.update(b);
-    reference.update(b);
-    out.engine_stats.push_back(engine.take_update_stats());
-    out.reference_stats.push_back(reference.take_update_stats());
+    const bool actor = (out.engine_stats.size() % static_cast<std::size_t>(c.policy_frequency)) == 0;
+    engine.update(b, actor);
+    reference.update(b, actor);
+    out.engine_stats.push_back(engine.take_update_stats(0));
+    out.reference_stats.push_back(reference.take_update_stats(0));
   }
-  out.engine = test::nets(engine);
-  out.reference = test::nets(reference);
+  out.engine = test::nets(engine_state);
+  out.reference = test::nets(reference_state);
   return out;
 }
 
@@ -312,7 +313,7 @@ void expect_same_training(const SideBySide& r) {
     const UpdateStats &e = r.engine_stats[u], &ref = r.reference_stats[u];
     EXPECT_EQ(e.updates, 1);
     EXPECT_NEAR(e.critic_loss, ref.critic_loss, 1e-4 * (1 + std::abs(ref.critic_loss)));
-    EXPECT_NEAR(e.actor_loss, ref.actor_loss, 1e-4 * (1 + std::abs(ref.actor_loss)));
+    EXPECT_NEAR(e.actor_loss, ref.actor_loss, 1e-4 * (1 + std::abs(ref.actor_loss)));  // 0 on critic-only updates
     EXPECT_NEAR(e.mean_q, ref.mean_q, 1e-4 * (1 + std::abs(ref.mean_q)));
   }
 }
@@ -333,10 +334,12 @@ TEST_F(CpuEngine, WholeAgentPaperPresetTrainsLikeTheReference) {
 // The paper's batch normalization and the delayed actor (policy_frequency): the engine declines the
 // first, naming why, and the reference trains it; it computes the second, as the reference does.
 TEST_F(CpuEngine, DeclinesBatchNormAndComputesTheDelayedActor) {
-  Config bn = paper_preset();
-  DDPG with_bn(bn, 3, 1, torch::kCPU);
-  EXPECT_FALSE(with_bn.uses_cpu_engine());
-  EXPECT_EQ(with_bn.engine_reason(), "it does not compute batch normalization (batch_norm = true)");
+  const Config bn = paper_preset();
+  EXPECT_EQ(ddpg::CpuEngine::declines(actor_spec(bn, 3, 1), critic_spec(bn, 3, 1), torch::kCPU),
+            "it does not compute batch normalization (batch_norm = true)");
+  const UpdateChoice choice = choose_update(bn, torch::kCPU);
+  EXPECT_EQ(choice.path, UpdatePath::kReference);
+  EXPECT_EQ(choice.why, "the CPU engine declines: it does not compute batch normalization (batch_norm = true)");
   Config delayed;
   delayed.policy_frequency = 2;
   expect_same_training(train_side_by_side(delayed, 3, 1, kUpdates));
@@ -357,72 +360,77 @@ TEST_F(CpuEngine, WholeAgentBudgetCatchesARealDifference) {
 TEST_F(CpuEngine, ActingMatchesTheActorWithinTheBudget) {
   torch::manual_seed(6);
   Config c;
-  DDPG agent(c, 3, 1, torch::kCPU);
-  ASSERT_TRUE(agent.uses_cpu_engine());
+  AgentState agent(c, 3, 1, torch::kCPU);
+  ddpg::CpuEngine engine(agent);
+  AgentState other(c, 3, 1, torch::kCPU);  // other weights
   torch::NoGradGuard no_grad;
   for (int i = 0; i < 20; ++i) {
+    if (i == 10) agent.assign(other);  // from outside the engine: it must act with the new weights
     const auto obs = torch::randn({1, 3}) * 3;
     float a = 0;
-    agent.act(ptr(obs), &a);
+    engine.act(ptr(obs), &a);
     auto x = obs;
     auto e = torch::zeros({1, 3}, torch::kFloat64);
-    for (const auto& l : agent.actor->layers().layers) {
+    for (const auto& l : agent.actor()->layers().layers) {
       auto y = at::addmm(l.linear->bias, x, l.linear->weight.t());
       y = l.activation == Activation::kRelu ? y.relu() : y.tanh();
       e = layer_budget(x, l.linear->weight, l.linear->bias, e, y, l.activation);
       x = y;
     }
-    EXPECT_TRUE(within(torch::tensor({{a}}), agent.actor->forward(obs), e));
+    EXPECT_TRUE(within(torch::tensor({{a}}), agent.actor().ptr()->forward(obs), e));
   }
 }
 
 TEST_F(CpuEngine, EachPathIsBitwiseDeterministic) {
-  for (const char* engine : {"auto", "reference"}) {
+  for (const bool engine : {true, false}) {
     Config c;
-    c.engine = engine;
     std::vector<torch::Tensor> finals;
     for (int run = 0; run < 2; ++run) {
       torch::manual_seed(5);
-      DDPG agent(c, 3, 1, torch::kCPU);
-      for (const auto& b : random_batches(5, c.batch_size, 3, 1)) agent.update(b);
-      finals.push_back(torch::cat({test::flat(*agent.actor), test::flat(*agent.critic), test::flat(*agent.critic_target)}));
+      AgentState agent(c, 3, 1, torch::kCPU);
+      ddpg::CpuEngine fast(agent);
+      ReferenceUpdate reference(agent);
+      for (const auto& b : random_batches(5, c.batch_size, 3, 1)) engine ? fast.update(b) : reference.update(b);
+      finals.push_back(torch::cat({test::flat(*agent.actor()), test::flat(*agent.critic()), test::flat(*agent.critic_target())}));
     }
-    EXPECT_TRUE(torch::equal(finals[0], finals[1])) << engine;
+    EXPECT_TRUE(torch::equal(finals[0], finals[1])) << (engine ? "engine" : "reference");
   }
 }
 
-// A checkpoint from either path loads into either, and the engine trains the loaded state
-// (it reads the parameters' and Adam's new memory, not the old).
-TEST_F(CpuEngine, StateMovesBetweenPathsAndTheEngineTrainsWhatWasLoaded) {
+// A checkpoint from either path loads into either, and each trains the loaded state (the engine reads
+// the state's memory, which a load copies into; the reference's Adam takes the loaded step counts).
+TEST_F(CpuEngine, StateMovesBetweenPathsAndEachTrainsWhatWasLoaded) {
   Config c;
   torch::manual_seed(8);
-  DDPG source(c, 3, 1, torch::kCPU);
+  AgentState source(c, 3, 1, torch::kCPU);
   const auto batches = random_batches(2, c.batch_size, 3, 1);
-  source.update(batches[0]);
+  ddpg::CpuEngine(source).update(batches[0]);
   torch::serialize::OutputArchive out;
   source.save_state(out);
   std::ostringstream bytes;
   out.save_to(bytes);
-  const auto saved = test::flat(*source.critic);
+  const auto saved = test::flat(*source.critic());
   std::map<std::string, torch::Tensor> after;
-  for (const char* engine : {"auto", "reference"}) {
-    SCOPED_TRACE(engine);
-    Config d = c;
-    d.engine = engine;
+  for (const bool engine : {true, false}) {
+    SCOPED_TRACE(engine ? "engine" : "reference");
     torch::manual_seed(9);
-    DDPG loaded(d, 3, 1, torch::kCPU);
+    AgentState loaded(c, 3, 1, torch::kCPU);
+    std::unique_ptr<Update> path = engine ? std::unique_ptr<Update>(std::make_unique<ddpg::CpuEngine>(loaded))
+                                          : std::make_unique<ReferenceUpdate>(loaded);
     std::istringstream in_bytes(bytes.str());
     torch::serialize::InputArchive in;
     in.load_from(in_bytes);
     loaded.load_state(in);
-    EXPECT_TRUE(torch::equal(test::flat(*loaded.critic), saved));
-    EXPECT_EQ(adam_state(*loaded.critic_optimizer, loaded.critic->linear1->weight).step(), 1);
-    loaded.update(batches[1]);
-    after[engine] = test::flat(*loaded.critic);
-    EXPECT_FALSE(torch::equal(after[engine], saved)) << "the update did not move the loaded parameters";
+    EXPECT_TRUE(torch::equal(test::flat(*loaded.critic()), saved));
+    EXPECT_EQ(loaded.critic_adam().step, 1);
+    test::put_rows(batches[1], path->minibatch(0));
+    path->update({true});
+    EXPECT_EQ(loaded.critic_adam().step, 2);
+    after[engine ? "engine" : "reference"] = test::flat(*loaded.critic());
+    EXPECT_FALSE(torch::equal(after[engine ? "engine" : "reference"], saved)) << "the update did not move the loaded parameters";
   }
   // Both continued the same training: their second steps agree far better than a step's size.
-  EXPECT_LT((after["auto"] - after["reference"]).norm().item<double>(), 0.05 * (after["reference"] - saved).norm().item<double>());
+  EXPECT_LT((after["engine"] - after["reference"]).norm().item<double>(), 0.05 * (after["reference"] - saved).norm().item<double>());
 }
 
 }  // namespace

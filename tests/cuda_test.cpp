@@ -6,7 +6,7 @@
 
 #include "ddpg/agent/batched_ddpg.h"
 #include "ddpg/agent/cuda_graph.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/reference_update.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/policy/policy.h"
 #include "ddpg/policy/rollout.h"
@@ -29,7 +29,7 @@ void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
   const auto rows = torch::cat({torch::randn({n, 3}), torch::rand({n, 1}) * 2 - 1, -torch::rand({n, 1}) * 10,
                                 torch::randn({n, 3}), (torch::rand({n, 1}) < 0.1).to(torch::kFloat32)},
                                1).contiguous();
-  std::copy_n(rows.data_ptr<float>(), rows.numel(), b.minibatch_rows(k));
+  std::copy_n(rows.data_ptr<float>(), rows.numel(), b.minibatch(k));
 }
 
 // The captured graph replays what the update does when it runs as it is: the same kernels.
@@ -41,7 +41,8 @@ TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   std::vector<std::string> warnings;
   GraphOptions g;
   g.warn = [&](const std::string& m) { warnings.push_back(m); };
-  BatchedDDPG graphed(configs, 3, 1, torch::kCUDA, g), eager(eager_configs, 3, 1, torch::kCUDA);
+  auto graphed_ptr = test::batched(configs, 3, 1, torch::kCUDA, g), eager_ptr = test::batched(eager_configs, 3, 1, torch::kCUDA);
+  BatchedDDPG &graphed = *graphed_ptr, &eager = *eager_ptr;
   for (int u = 0; u < 12; ++u) {
     for (int k = 0; k < 2; ++k) {
       fill_rows(graphed, k, static_cast<std::uint64_t>(100 * u + k));
@@ -78,8 +79,11 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
   REQUIRE_CUDA();
   const int updates = 10;
   auto reference = test::agent_of(test::reference_config(2), 3, 1);
-  BatchedDDPG alone({test::reference_config(2)}, 3, 1, torch::kCUDA);
-  BatchedDDPG group({test::reference_config(1), test::reference_config(2), test::reference_config(3)}, 3, 1, torch::kCUDA);
+  ReferenceUpdate reference_update(*reference);
+  auto alone_ptr = test::batched({test::reference_config(2)}, 3, 1, torch::kCUDA);
+  auto group_ptr =
+      test::batched({test::reference_config(1), test::reference_config(2), test::reference_config(3)}, 3, 1, torch::kCUDA);
+  BatchedDDPG &alone = *alone_ptr, &group = *group_ptr;
   const auto start = test::nets(*reference);
   for (int u = 0; u < updates; ++u) {
     fill_rows(alone, 0, static_cast<std::uint64_t>(u));
@@ -88,7 +92,7 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
     const std::int64_t n = 256;
     const Batch b{torch::randn({n, 3}), torch::rand({n, 1}) * 2 - 1, -torch::rand({n, 1}) * 10, torch::randn({n, 3}),
                   (torch::rand({n, 1}) < 0.1).to(torch::kFloat32)};
-    reference->update(b);
+    reference_update.update(b);
     alone.update({true});
     group.update({true, true, true});
   }
@@ -197,18 +201,22 @@ TEST(Cuda, TheReferenceUpdateRunsEagerlyOnCuda) {
   Config c = test::reference_config(3);
   auto cpu = test::agent_of(c, 3, 1);
   c.device = "cuda";
-  torch::manual_seed(derive_seed(c.seed, kTorchInit));  // the CPU agent's initial weights
-  DDPG agent(c, 3, 1, torch::kCUDA);
-  EXPECT_FALSE(agent.uses_cpu_engine());
-  const auto start = test::nets(agent);
+  ReferenceUpdate cpu_update(*cpu);
+  const auto state = initial_state(c, 3, 1, torch::kCUDA);  // the CPU agent's initial weights, moved
+  ReferenceUpdate agent(*state);
+  EXPECT_EQ(choose_update(c, torch::kCUDA).path, UpdatePath::kReference);  // engine = "reference"
+  Config automatic = c;
+  automatic.engine = "auto";
+  EXPECT_EQ(choose_update(automatic, torch::kCUDA).path, UpdatePath::kBatched);  // a batch of one
+  const auto start = test::nets(*state);
   for (std::size_t i = 0; i < 4; ++i) ASSERT_TRUE(torch::equal(start[i], test::nets(*cpu)[i]));
   torch::manual_seed(0);
   const Batch b{torch::randn({256, 3}), torch::rand({256, 1}), torch::randn({256, 1}), torch::randn({256, 3}),
                 torch::zeros({256, 1})};
-  cpu->update(b);
-  agent.update({b.states.cuda(), b.actions.cuda(), b.rewards.cuda(), b.next_states.cuda(), b.terminals.cuda()});
-  EXPECT_EQ(agent.take_update_stats().updates, 1);
-  const auto ours = test::nets(agent), ref = test::nets(*cpu);
+  cpu_update.update(b);
+  agent.update(Batch{b.states.cuda(), b.actions.cuda(), b.rewards.cuda(), b.next_states.cuda(), b.terminals.cuda()});
+  EXPECT_EQ(agent.take_update_stats(0).updates, 1);
+  const auto ours = test::nets(*state), ref = test::nets(*cpu);
   for (std::size_t i = 0; i < 4; ++i) {
     const double moved = (ref[i] - start[i]).norm().item<double>();
     EXPECT_GT(moved, 0.0);
@@ -217,7 +225,7 @@ TEST(Cuda, TheReferenceUpdateRunsEagerlyOnCuda) {
   }
   float obs[3] = {0.1f, 0.2f, 0.3f}, a = 0, a_cpu = 0;
   agent.act(obs, &a);
-  cpu->act(obs, &a_cpu);
+  cpu_update.act(obs, &a_cpu);
   EXPECT_NEAR(a, a_cpu, 1e-4);
 }
 

@@ -36,19 +36,26 @@ TEST(ReplayBuffer, StoresRowsAndWrapsAroundOverwritingTheOldest) {
   EXPECT_EQ(r.states[2][0].item<float>(), 2.0f);
 }
 
+// Rows of s (2), a (1), r, s' (2), terminal: 7 floats.
+constexpr int kRow = 7;
+
 TEST(ReplayBuffer, SamplesDistinctRowsWithMatchingFields) {
   ReplayBuffer r(100, 2, 1);
   for (int k = 0; k < 40; ++k) add_numbered(r, k);
   Rng rng(3);
+  std::vector<float> rows(40 * kRow);
   for (int trial = 0; trial < 200; ++trial) {
-    const Batch& b = r.sample(40, rng);  // the whole buffer: must be a permutation
+    r.sample_rows(40, rng, rows.data());  // the whole buffer: must be a permutation
     std::set<int> seen;
     for (int i = 0; i < 40; ++i) {
-      const int k = static_cast<int>(b.states[i][0].item<float>());
+      const float* row = rows.data() + i * kRow;
+      const int k = static_cast<int>(row[0]);
       seen.insert(k);
-      ASSERT_EQ(b.next_states[i][0].item<float>(), k + 1.0f);
-      ASSERT_EQ(b.rewards[i][0].item<float>(), 2.0f * k);
-      ASSERT_EQ(b.terminals[i][0].item<float>(), k % 3 == 0 ? 1.0f : 0.0f);
+      ASSERT_EQ(row[1], -static_cast<float>(k));
+      ASSERT_FLOAT_EQ(row[2], static_cast<float>(k) / 10);
+      ASSERT_EQ(row[3], 2.0f * k);
+      ASSERT_EQ(row[4], k + 1.0f);
+      ASSERT_EQ(row[6], k % 3 == 0 ? 1.0f : 0.0f);
       ASSERT_EQ(r.last_indices()[i], k);
     }
     ASSERT_EQ(seen.size(), 40u);
@@ -61,16 +68,17 @@ TEST(ReplayBuffer, SamplingIsUniformAndDeterministic) {
   Rng rng(7);
   std::vector<int> counts(50, 0);
   const int draws = 4000, batch = 10;
+  std::vector<float> rows(batch * kRow);
   for (int t = 0; t < draws; ++t) {
-    r.sample(batch, rng);
+    r.sample_rows(batch, rng, rows.data());
     for (auto i : r.last_indices()) ++counts[i];
   }
   // Each index appears with p = 10/50: mean 800, sd ~ 25.
   for (int c : counts) EXPECT_NEAR(c, draws * batch / 50.0, 150);
   Rng a(11), b(11);
-  r.sample(10, a);
+  r.sample_rows(10, a, rows.data());
   const auto first = r.last_indices();
-  r.sample(10, b);
+  r.sample_rows(10, b, rows.data());
   EXPECT_EQ(first, r.last_indices());
 }
 
@@ -78,7 +86,8 @@ TEST(ReplayBuffer, RejectsTooLargeBatch) {
   ReplayBuffer r(10, 2, 1);
   add_numbered(r, 0);
   Rng rng(1);
-  EXPECT_THROW(r.sample(2, rng), std::invalid_argument);
+  std::vector<float> rows(2 * kRow);
+  EXPECT_THROW(r.sample_rows(2, rng, rows.data()), std::invalid_argument);
 }
 
 }  // namespace

@@ -6,8 +6,8 @@
 #include <torch/torch.h>
 
 #include "ddpg/agent/cuda_graph.h"
+#include "ddpg/agent/update_math.h"
 #include "ddpg/base/errors.h"
-#include "ddpg/base/seeding.h"
 
 namespace ddpg {
 
@@ -46,56 +46,39 @@ std::vector<torch::Tensor> layer_parameters(const LayerStack& stack) {
 
 LayerStack layers_of(const torch::nn::Module& net) { return dynamic_cast<const NetworkImpl&>(net).layers(); }
 
-torch::Tensor activate(const torch::Tensor& y, Activation a) {
-  if (a == Activation::kRelu) return torch::relu(y);
-  if (a == Activation::kTanh) return torch::tanh(y);
-  return y;
-}
-
 }  // namespace
 
-BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-                         torch::Device device, GraphOptions graphs)
-    : k_(static_cast<std::int64_t>(configs.size())),
-      obs_(observation_size),
-      act_(action_size),
-      device_(device) {
-  if (configs.empty()) throw std::invalid_argument("a batch of agents needs at least one");
-  const Config& c = configs.front();
-  if (const std::string why = unsupported(c); !why.empty()) throw std::invalid_argument("BatchedDDPG: " + why);
+BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::Device device, GraphOptions graphs)
+    : k_(static_cast<std::int64_t>(starts.size())), device_(device) {
+  if (starts.empty()) throw std::invalid_argument("a batch of agents needs at least one");
+  const AgentState& first = *starts.front();
+  const Config& c = first.config();
+  if (const std::string why = declines(first.actor()->spec, first.critic()->spec); !why.empty())
+    throw std::invalid_argument("BatchedDDPG: " + why);
+  obs_ = first.observation_size();
+  act_ = first.action_size();
   batch_size_ = c.batch_size;
   gamma_ = c.gamma;
   mask_terminals_ = c.mask_terminals;
 
-  // Agent k: the networks a single run of configs[k] starts from (its seed's kTorchInit stream).
-  std::vector<std::unique_ptr<DDPG>> starts;
-  for (const auto& config : configs) {
-    Config reference = config;
-    reference.engine = "reference";
-    reference.device = "cpu";
-    torch::manual_seed(derive_seed(config.seed, kTorchInit));
-    starts.push_back(std::make_unique<DDPG>(reference, obs_, act_, torch::kCPU));
-  }
-  const DDPG& first = *starts.front();
-  actor_ = make_net(first.actor->layers(), true);
-  critic_ = make_net(first.critic->layers(), true);
-  actor_target_ = make_net(first.actor_target->layers(), false);
-  critic_target_ = make_net(first.critic_target->layers(), false);
+  actor_ = make_net(first.actor()->layers(), true);
+  critic_ = make_net(first.critic()->layers(), true);
+  actor_target_ = make_net(first.actor_target()->layers(), false);
+  critic_target_ = make_net(first.critic_target()->layers(), false);
   critic_.options = torch::optim::AdamOptions().weight_decay(c.critic_weight_decay);
   // What may differ per agent: the learning rates and tau, one value per agent as [K] tensors.
-  std::vector<double> actor_lr, critic_lr, tau;
-  for (const auto& config : configs) {
-    actor_lr.push_back(config.actor_lr);
-    critic_lr.push_back(config.critic_lr);
-    tau.push_back(config.tau);
+  std::vector<double> tau;
+  for (const AgentState* s : starts) {
+    actor_lr_.push_back(s->config().actor_lr);
+    critic_lr_.push_back(s->config().critic_lr);
+    tau.push_back(s->config().tau);
   }
   const auto per_agent = [&](const std::vector<double>& v, torch::Dtype dtype) {
     return torch::tensor(v, torch::kFloat64).to(torch::TensorOptions().dtype(dtype).device(device_));
   };
-  actor_.lr = per_agent(actor_lr, torch::kFloat64);
-  critic_.lr = per_agent(critic_lr, torch::kFloat64);
+  actor_.lr = per_agent(actor_lr_, torch::kFloat64);
+  critic_.lr = per_agent(critic_lr_, torch::kFloat64);
   tau_ = per_agent(tau, torch::kFloat32);
-  for (std::int64_t k = 0; k < k_; ++k) load_agent(k, *starts[static_cast<std::size_t>(k)]);
 
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
   const auto host = torch::TensorOptions().dtype(torch::kFloat32).pinned_memory(device.is_cuda());
@@ -114,6 +97,10 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
   sum_q_ = torch::zeros({k_}, f);
   counts_.assign(static_cast<std::size_t>(k_), 0);
   actor_counts_.assign(static_cast<std::size_t>(k_), 0);
+  for (std::int64_t k = 0; k < k_; ++k) load_agent(k, *starts[static_cast<std::size_t>(k)]);
+  Config cpu = c;
+  cpu.device = "cpu";
+  scratch_ = blank_state(cpu, obs_, act_, torch::kCPU);
   inputs_copied_ = std::make_unique<CopyFence>(device_);
   observations_copied_ = std::make_unique<CopyFence>(device_);
 
@@ -140,8 +127,16 @@ BatchedDDPG::BatchedDDPG(const std::vector<Config>& configs, std::int64_t observ
 
 BatchedDDPG::~BatchedDDPG() = default;
 
-std::string BatchedDDPG::unsupported(const Config& c) {
-  return c.batch_norm ? "it does not compute batch normalization (batch_norm = true)" : "";
+const std::vector<std::string>& BatchedDDPG::shared_keys() {
+  static const std::vector<std::string> keys = {
+      "env",   "actor_hidden", "critic_hidden",       "critic_action_layer", "batch_norm",       "target_batch_norm",
+      "gamma", "batch_size",   "critic_weight_decay", "mask_terminals",      "policy_frequency", "device",
+      "engine", "cuda_graphs"};
+  return keys;
+}
+
+std::string BatchedDDPG::declines(const NetworkSpec& actor, const NetworkSpec& critic) {
+  return actor.batch_norm || critic.batch_norm ? "it does not compute batch normalization (batch_norm = true)" : "";
 }
 
 std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::int64_t act, std::int64_t agents) {
@@ -241,7 +236,7 @@ void BatchedDDPG::act_on_device() {
   actions_out_.copy_(forward(actor_, obs_in_));
 }
 
-float* BatchedDDPG::minibatch_rows(std::int64_t k) {
+float* BatchedDDPG::minibatch(std::int64_t k) {
   inputs_copied_->wait();  // the last update's copy out of this memory has finished
   return batch_host_.data_ptr<float>() + k * batch_size_ * batch_row_size();
 }
@@ -329,7 +324,7 @@ UpdateStats BatchedDDPG::take_update_stats(std::int64_t k) {
   return s;
 }
 
-void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, torch::nn::Module& to) {
+void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to) {
   torch::NoGradGuard no_grad;
   const auto params = layer_parameters(layers_of(to));
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
@@ -363,60 +358,56 @@ torch::Tensor BatchedDDPG::agent_block(const Net& net, const torch::Tensor& flat
   throw std::out_of_range("no such parameter");
 }
 
-void BatchedDDPG::copy_agent(std::int64_t k, DDPG& to) const {
+void BatchedDDPG::copy_agent(std::int64_t k, AgentState& to) const {
   torch::NoGradGuard no_grad;
-  copy_slice(actor_, k, *to.actor);
-  copy_slice(critic_, k, *to.critic);
-  copy_slice(actor_target_, k, *to.actor_target);
-  copy_slice(critic_target_, k, *to.critic_target);
-  // Adam's moments and step count into the agent's torch::optim::Adam state.
-  for (auto [net, optimizer, module] :
-       {std::tuple{&actor_, to.actor_optimizer.get(), static_cast<torch::nn::Module*>(to.actor.get())},
-        std::tuple{&critic_, to.critic_optimizer.get(), static_cast<torch::nn::Module*>(to.critic.get())}}) {
-    const auto step = static_cast<std::int64_t>(std::llround(net->step[k].item<double>()));
-    const auto params = layer_parameters(layers_of(*module));
-    for (std::size_t i = 0; i < params.size(); ++i) {
-      auto& state = adam_state(*optimizer, params[i]);
-      state.step(step);
-      state.exp_avg().copy_(agent_block(*net, net->exp_avg, k, i));
-      state.exp_avg_sq().copy_(agent_block(*net, net->exp_avg_sq, k, i));
+  copy_slice(actor_, k, *to.actor_);
+  copy_slice(critic_, k, *to.critic_);
+  copy_slice(actor_target_, k, *to.actor_target_);
+  copy_slice(critic_target_, k, *to.critic_target_);
+  // Adam's moments and step count.
+  const auto i = static_cast<std::size_t>(k);
+  for (auto [net, adam, lr] : {std::tuple{&actor_, &to.actor_adam_, actor_lr_[i]},
+                               std::tuple{&critic_, &to.critic_adam_, critic_lr_[i]}}) {
+    adam->step = static_cast<std::int64_t>(std::llround(net->step[k].item<double>()));
+    adam->lr = lr;
+    for (std::size_t p = 0; p < adam->exp_avg.size(); ++p) {
+      adam->exp_avg[p].copy_(agent_block(*net, net->exp_avg, k, p));
+      adam->exp_avg_sq[p].copy_(agent_block(*net, net->exp_avg_sq, k, p));
     }
   }
-  UpdateSums& sums = to.update_sums();
+  UpdateSums& sums = to.sums_;
   sums.critic_loss.fill_(sum_critic_loss_[k].item<float>());
   sums.actor_loss.fill_(sum_actor_loss_[k].item<float>());
   sums.q.fill_(sum_q_[k].item<float>());
-  sums.count = counts_[static_cast<std::size_t>(k)];
-  sums.actor_count = actor_counts_[static_cast<std::size_t>(k)];
+  sums.count = counts_[i];
+  sums.actor_count = actor_counts_[i];
+  to.changed();
 }
 
-void BatchedDDPG::load_agent(std::int64_t k, const DDPG& from) {
+const AgentState& BatchedDDPG::agent(std::int64_t k) {
+  copy_agent(k, *scratch_);
+  return *scratch_;
+}
+
+void BatchedDDPG::load_agent(std::int64_t k, const AgentState& from) {
   torch::NoGradGuard no_grad;
-  load_slice(actor_, k, *from.actor);
-  load_slice(critic_, k, *from.critic);
-  load_slice(actor_target_, k, *from.actor_target);
-  load_slice(critic_target_, k, *from.critic_target);
-  for (auto [net, optimizer, module] :
-       {std::tuple{&actor_, from.actor_optimizer.get(), static_cast<const torch::nn::Module*>(from.actor.get())},
-        std::tuple{&critic_, from.critic_optimizer.get(), static_cast<const torch::nn::Module*>(from.critic.get())}}) {
-    std::int64_t step = 0;
-    const auto params = layer_parameters(layers_of(*module));
-    for (std::size_t i = 0; i < params.size(); ++i) {
-      auto& state = adam_state(*optimizer, params[i]);
-      step = state.step();
-      agent_block(*net, net->exp_avg, k, i).copy_(state.exp_avg());
-      agent_block(*net, net->exp_avg_sq, k, i).copy_(state.exp_avg_sq());
+  load_slice(actor_, k, *from.actor());
+  load_slice(critic_, k, *from.critic());
+  load_slice(actor_target_, k, *from.actor_target());
+  load_slice(critic_target_, k, *from.critic_target());
+  for (auto [net, adam] : {std::pair{&actor_, &from.actor_adam()}, std::pair{&critic_, &from.critic_adam()}}) {
+    for (std::size_t p = 0; p < adam->exp_avg.size(); ++p) {
+      agent_block(*net, net->exp_avg, k, p).copy_(adam->exp_avg[p]);
+      agent_block(*net, net->exp_avg_sq, k, p).copy_(adam->exp_avg_sq[p]);
     }
-    net->step[k].fill_(static_cast<double>(step));
+    net->step[k].fill_(static_cast<double>(adam->step));
   }
-  if (sum_q_.defined()) {
-    const UpdateSums& sums = const_cast<DDPG&>(from).update_sums();
-    sum_critic_loss_[k].fill_(sums.critic_loss.item<float>());
-    sum_actor_loss_[k].fill_(sums.actor_loss.item<float>());
-    sum_q_[k].fill_(sums.q.item<float>());
-    counts_[static_cast<std::size_t>(k)] = sums.count;
-    actor_counts_[static_cast<std::size_t>(k)] = sums.actor_count;
-  }
+  const UpdateSums& sums = from.sums();
+  sum_critic_loss_[k].fill_(sums.critic_loss.item<float>());
+  sum_actor_loss_[k].fill_(sums.actor_loss.item<float>());
+  sum_q_[k].fill_(sums.q.item<float>());
+  counts_[static_cast<std::size_t>(k)] = sums.count;
+  actor_counts_[static_cast<std::size_t>(k)] = sums.actor_count;
 }
 
 }  // namespace ddpg

@@ -14,7 +14,7 @@
 
 #include <torch/torch.h>
 
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/update_math.h"
 
 #ifdef DDPG_HAVE_BLAS
 #include <cblas.h>
@@ -66,7 +66,7 @@ void gemm(bool trans_a, bool trans_b, Index m, Index n, Index k, const float* a,
 
 DDPG_CLONES void activate(float* __restrict y, Index n, Activation a) {
   if (a == Activation::kRelu)
-    for (Index i = 0; i < n; ++i) y[i] = y[i] > 0.0f ? y[i] : 0.0f;
+    for (Index i = 0; i < n; ++i) y[i] = relu(y[i]);
   else if (a == Activation::kTanh)
     for (Index i = 0; i < n; ++i) y[i] = std::tanh(y[i]);
 }
@@ -79,9 +79,9 @@ DDPG_CLONES void activation_grad(const float* __restrict d, Index d_stride, cons
     const float* hr = h + r * cols;
     float* out = dz + r * cols;
     if (a == Activation::kRelu)
-      for (Index c = 0; c < cols; ++c) out[c] = hr[c] > 0.0f ? dr[c] : 0.0f;
+      for (Index c = 0; c < cols; ++c) out[c] = relu_grad(dr[c], hr[c]);
     else if (a == Activation::kTanh)
-      for (Index c = 0; c < cols; ++c) out[c] = dr[c] * (1.0f - hr[c] * hr[c]);
+      for (Index c = 0; c < cols; ++c) out[c] = tanh_grad(dr[c], hr[c]);
     else
       std::copy_n(dr, cols, out);
   }
@@ -119,7 +119,7 @@ DDPG_CLONES void adam_loop(float* __restrict p, const float* __restrict g, float
 
 DDPG_CLONES void soft_update_loop(float* __restrict target, const float* __restrict source, Index n, float tau) {
   const float keep = 1.0f - tau;
-  for (Index i = 0; i < n; ++i) target[i] = keep * target[i] + tau * source[i];
+  for (Index i = 0; i < n; ++i) target[i] = ddpg::soft_update(target[i], source[i], keep, tau);
 }
 
 // y = b + x W^T for one input row, from WT = W^T [in, out]: outputs in
@@ -172,15 +172,10 @@ Mlp::Mlp(const LayerStack& stack, Index second_input_size, bool trained) : join(
     layers.push_back(std::move(layer));
   }
   second_size = join >= 0 ? second_input_size : 0;
-  bind();
-}
-
-void Mlp::bind() {
-  for (auto& l : layers) {
+  for (auto& l : layers) {  // the parameters' memory, which never moves (agent_state.h)
     l.W = ptr(l.linear->weight);
     l.b = ptr(l.linear->bias);
   }
-  one_stale_ = true;
 }
 
 void Mlp::forward(const float* x, const float* second, Index n, Tape& t) const {
@@ -240,18 +235,14 @@ void Mlp::backward(const Tape& t, const float* d_out, Index n, bool weight_grads
 
 void Mlp::forward_one(const float* x, float* y) {
   // The weights transposed, so that outputs sit side by side in vector lanes;
-  // redone after every change: the engine's own writes (parameters_changed())
-  // and anyone else's in-place writes (the tensors' version counters).
+  // redone after every change of the weights (weights_changed()).
   const std::size_t L = layers.size();
-  one_versions_now_.clear();
-  for (const auto& l : layers) one_versions_now_.push_back(l.linear->weight._version());
-  if (one_stale_ || one_versions_now_ != one_versions_) {
+  if (one_stale_) {
     one_wt_.resize(L);
     for (std::size_t l = 0; l < L; ++l) {
       resize(one_wt_[l], layers[l].in * layers[l].out);
       transpose(layers[l].W, one_wt_[l].data(), layers[l].out, layers[l].in);
     }
-    one_versions_ = one_versions_now_;
     one_stale_ = false;
   }
   const float* in = x;
@@ -281,98 +272,61 @@ void soft_update(float* target, const float* source, Index n, float tau) { soft_
 
 }  // namespace cpu
 
-namespace {
-
-bool plain_cpu_float(const torch::Tensor& t) {
-  return t.defined() && t.device().is_cpu() && t.scalar_type() == torch::kFloat32 && t.is_contiguous();
-}
-
-const torch::optim::AdamOptions& adam_options(const torch::optim::Adam& optimizer) {
-  return static_cast<const torch::optim::AdamOptions&>(optimizer.param_groups().front().options());
-}
-
-}  // namespace
-
-std::string cpu_engine_unsupported(const DDPG& agent) {
+std::string CpuEngine::declines(const NetworkSpec& actor, const NetworkSpec& critic, const torch::Device& device) {
 #ifndef DDPG_HAVE_BLAS
-  (void)agent;
+  (void)actor, (void)critic, (void)device;
   return "this build has no BLAS for it (install libopenblas-dev and reconfigure)";
 #else
-  if (!agent.device().is_cpu()) return "it runs on the CPU only, and the device is " + agent.device().str();
-  if (agent.actor->spec.batch_norm) return "it does not compute batch normalization (batch_norm = true)";
-  for (const torch::nn::Module* net : {static_cast<const torch::nn::Module*>(agent.actor.get()),
-                                       static_cast<const torch::nn::Module*>(agent.critic.get()),
-                                       static_cast<const torch::nn::Module*>(agent.actor_target.get()),
-                                       static_cast<const torch::nn::Module*>(agent.critic_target.get())})
-    for (const auto& p : net->parameters())
-      if (!plain_cpu_float(p)) return "a parameter is not a contiguous float32 CPU tensor";
-  for (const auto* optimizer : {agent.actor_optimizer.get(), agent.critic_optimizer.get()}) {
-    if (optimizer->param_groups().size() != 1) return "it expects one parameter group per optimizer";
-    if (adam_options(*optimizer).amsgrad()) return "it does not compute AMSGrad";
-  }
+  if (!device.is_cpu()) return "it runs on the CPU only, and the device is " + device.str();
+  if (actor.batch_norm || critic.batch_norm) return "it does not compute batch normalization (batch_norm = true)";
   return "";
 #endif
 }
 
 struct CpuEngine::Impl {
-  // A trained network's parameters with their Adam state.
+  // A trained network with its Adam state: per parameter its memory, gradient and moments.
   struct Trained {
     cpu::Mlp net;
-    torch::optim::Adam* optimizer;
+    AdamState& adam;
     struct Slot {
       float *p, *g, *m, *v;
       cpu::Index n;
-      torch::optim::AdamParamState* state;
     };
     std::vector<Slot> slots;
 
-    void bind() {
-      net.bind();
-      slots.clear();
+    Trained(cpu::Mlp mlp, AdamState& a) : net(std::move(mlp)), adam(a) {
+      std::size_t i = 0;  // the module's parameters() order: each layer's weight, then its bias
       for (auto& l : net.layers)
-        for (auto [param, p, g, n] : {std::tuple{&l.linear->weight, l.W, l.dW.data(), l.out * l.in},
-                                      std::tuple{&l.linear->bias, l.b, l.db.data(), l.out}}) {
-          auto& state = adam_state(*optimizer, *param);
-          TORCH_CHECK(plain_cpu_float(state.exp_avg()) && state.exp_avg().numel() == n &&
-                          plain_cpu_float(state.exp_avg_sq()) && state.exp_avg_sq().numel() == n,
-                      "the CPU engine: Adam's state does not match its parameter");
-          slots.push_back({p, g, state.exp_avg().data_ptr<float>(), state.exp_avg_sq().data_ptr<float>(), n, &state});
+        for (auto [p, g, n] : {std::tuple{l.W, l.dW.data(), l.out * l.in}, std::tuple{l.b, l.db.data(), l.out}}) {
+          const torch::Tensor& m = adam.exp_avg.at(i), &v = adam.exp_avg_sq.at(i);
+          TORCH_CHECK(m.numel() == n && v.numel() == n, "the CPU engine: Adam's state does not match its parameter");
+          slots.push_back({p, g, m.data_ptr<float>(), v.data_ptr<float>(), n});
+          ++i;
         }
     }
-    // optimizer.step(): Adam on each parameter, with its own step count.
+    // optimizer.step(): Adam on each parameter, the step count shared.
     void step() {
-      const auto& o = adam_options(*optimizer);
-      for (auto& s : slots) {
-        s.state->step(s.state->step() + 1);
-        cpu::adam(s.p, s.g, s.m, s.v, s.n, o, s.state->step());
-      }
+      const auto options = torch::optim::AdamOptions(adam.lr).weight_decay(adam.weight_decay);
+      ++adam.step;
+      for (auto& s : slots) cpu::adam(s.p, s.g, s.m, s.v, s.n, options, adam.step);
     }
   };
 
-  DDPG& agent;
-  UpdateSums& sums;
+  AgentState& state;
   Trained actor, critic;
   cpu::Mlp actor_target, critic_target;
   cpu::Mlp::Tape next_actor, next_critic, critic_tape, actor_tape, actor_critic;
   cpu::Mlp::Scratch scratch;
   std::vector<float> y, d_q, d_action;
+  std::uint64_t seen_version;
 
-  Impl(DDPG& a, UpdateSums& s)
-      : agent(a),
-        sums(s),
-        actor{cpu::Mlp(a.actor->layers(), 0, true), a.actor_optimizer.get(), {}},
-        critic{cpu::Mlp(a.critic->layers(), a.action_size(), true), a.critic_optimizer.get(), {}},
-        actor_target(a.actor_target->layers(), 0, false),
-        critic_target(a.critic_target->layers(), a.action_size(), false) {
-    bind();
-  }
-
-  void bind() {
-    actor.bind();
-    critic.bind();
-    actor_target.bind();
-    critic_target.bind();
-  }
+  explicit Impl(AgentState& s)
+      : state(s),
+        actor{cpu::Mlp(s.actor_->layers(), 0, true), s.actor_adam_},
+        critic{cpu::Mlp(s.critic_->layers(), s.action_size(), true), s.critic_adam_},
+        actor_target(s.actor_target_->layers(), 0, false),
+        critic_target(s.critic_target_->layers(), s.action_size(), false),
+        seen_version(s.version()) {}
 
   static void soft_update(cpu::Mlp& target, const cpu::Mlp& source, float tau) {
     for (std::size_t l = 0; l < target.layers.size(); ++l) {
@@ -385,32 +339,31 @@ struct CpuEngine::Impl {
 
   void update(const Batch& b, bool update_actor) {
     const cpu::Index n = b.states.size(0);
-    const Config& c = agent.config();
+    const Config& c = state.config();
     const float* s = b.states.data_ptr<float>();
     const float* r = b.rewards.data_ptr<float>();
     const float* terminal = b.terminals.data_ptr<float>();
     y.resize(static_cast<std::size_t>(n));
     d_q.resize(static_cast<std::size_t>(n));
-    d_action.resize(static_cast<std::size_t>(n * agent.action_size()));
+    d_action.resize(static_cast<std::size_t>(n * state.action_size()));
     const float inv_n = 1.0f / static_cast<float>(n);
+    UpdateSums& sums = state.sums_;
 
     // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1})), times (1 - terminal) when masking
     actor_target.forward(b.next_states.data_ptr<float>(), nullptr, n, next_actor);
     critic_target.forward(b.next_states.data_ptr<float>(), next_actor.out(), n, next_critic);
     const float gamma = static_cast<float>(c.gamma);
     const float* next_q = next_critic.out();
-    for (cpu::Index i = 0; i < n; ++i)
-      y[i] = r[i] + (c.mask_terminals ? gamma * (1.0f - terminal[i]) : gamma) * next_q[i];
+    for (cpu::Index i = 0; i < n; ++i) y[i] = td_target(r[i], terminal[i], next_q[i], gamma, c.mask_terminals);
 
     // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2
     critic.net.forward(s, b.actions.data_ptr<float>(), n, critic_tape);
     const float* q = critic_tape.out();
     float loss = 0.0f, q_sum = 0.0f;
     for (cpu::Index i = 0; i < n; ++i) {
-      const float e = q[i] - y[i];
-      loss += e * e;
+      loss += squared_error(q[i], y[i]);
       q_sum += q[i];
-      d_q[i] = 2.0f * e * inv_n;
+      d_q[i] = squared_error_grad(q[i], y[i], inv_n);
     }
     critic.net.backward(critic_tape, d_q.data(), n, /*weight_grads=*/true, nullptr, scratch);
     critic.step();
@@ -429,7 +382,7 @@ struct CpuEngine::Impl {
     critic.net.backward(actor_critic, d_q.data(), n, /*weight_grads=*/false, d_action.data(), scratch);
     actor.net.backward(actor_tape, d_action.data(), n, /*weight_grads=*/true, nullptr, scratch);
     actor.step();
-    actor.net.parameters_changed();
+    actor.net.weights_changed();
 
     // Update the target networks
     soft_update(actor_target, actor.net, static_cast<float>(c.tau));
@@ -438,12 +391,26 @@ struct CpuEngine::Impl {
     *sums.actor_loss.data_ptr<float>() += -q_actor_sum * inv_n;
     ++sums.actor_count;
   }
+
+  void act(const float* observation, float* action) {
+    if (state.version() != seen_version) {  // loaded or assigned since the last call: other weights
+      actor.net.weights_changed();
+      seen_version = state.version();
+    }
+    actor.net.forward_one(observation, action);
+  }
 };
 
-CpuEngine::CpuEngine(DDPG& agent, UpdateSums& sums) : impl_(std::make_unique<Impl>(agent, sums)) {}
+CpuEngine::CpuEngine(AgentState& state)
+    : state_(state),
+      impl_(std::make_unique<Impl>(state)),
+      rows_(state.config().batch_size, state.observation_size(), state.action_size(), torch::kCPU) {}
 CpuEngine::~CpuEngine() = default;
 void CpuEngine::update(const Batch& batch, bool update_actor) { impl_->update(batch, update_actor); }
-void CpuEngine::act(const float* observation, float* action) { impl_->actor.net.forward_one(observation, action); }
-void CpuEngine::rebind() { impl_->bind(); }
+void CpuEngine::act_one(const float* observation, float* action) { impl_->act(observation, action); }
+void CpuEngine::update(const std::vector<bool>& updating, const std::vector<bool>& actor) {
+  if (updating.at(0)) impl_->update(rows_.batch(), actor.empty() || actor[0]);
+}
+UpdateStats CpuEngine::take_update_stats(std::int64_t) { return take_stats(state_.sums_); }
 
 }  // namespace ddpg

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "commands.h"
+#include "ddpg/agent/update.h"
 #include "ddpg/train/build_info.h"
 #include "ddpg/base/errors.h"
 
@@ -35,7 +36,7 @@ int main(int argc, char** argv) {
   app.add_flag_callback(
       "--version",
       [] {
-        std::cout << ddpg::describe_build();
+        std::cout << ddpg::describe_build() << ddpg::describe_update_paths(ddpg::build_info().torch_has_cuda);
         throw CLI::Success();
       },
       "print version, LibTorch, CUDA and BLAS facts, then exit");

@@ -11,7 +11,7 @@
 #include "ddpg/train/action_map.h"
 #include "ddpg/train/build_info.h"
 #include "ddpg/base/config.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/agent_state.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/policy/policy.h"
@@ -84,9 +84,9 @@ int run_export(const ExportArgs& args) {
                           : fmt::format("'{}' is not a run directory (no agent.pt)", args.run));
   const Config config = load_config_file((dir / "config.toml").string());
   auto env = make_env(config.env);
-  DDPG agent(config, static_cast<std::int64_t>(env->observation_size()), static_cast<std::int64_t>(env->action_size()),
-             torch::kCPU);
-  agent.load((dir / networks).string());
+  const auto agent = blank_state(config, static_cast<std::int64_t>(env->observation_size()),
+                                 static_cast<std::int64_t>(env->action_size()), torch::kCPU);
+  agent->load((dir / networks).string());
   // A run stopped before its end has no summary yet: the policy says 0 steps, as it was exported mid-run.
   std::int64_t steps = 0;
   int episodes = 0;
@@ -104,7 +104,7 @@ int run_export(const ExportArgs& args) {
   }
   const PolicyMetadata meta = policy_metadata(config, env->spec(), steps, episodes, final_return);
   const std::string out = args.out.empty() ? (dir / (args.best ? "actor_best.pt" : "actor.pt")).string() : args.out;
-  export_actor(agent.actor, ActionMap(env->spec().action_space, config.scale_actions, config.clip_actions), meta, out);
+  export_actor(agent->actor(), ActionMap(env->spec().action_space, config.scale_actions, config.clip_actions), meta, out);
   std::cout << "wrote " << out << "\n";
   return 0;
 }

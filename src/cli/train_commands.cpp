@@ -20,8 +20,7 @@
 #include "commands.h"
 #include "ddpg/train/bench.h"
 #include "ddpg/train/build_info.h"
-#include "ddpg/agent/cpu_engine.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/update.h"
 #include "ddpg/base/config.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/base/group_file.h"
@@ -139,8 +138,10 @@ int run_group_command(std::vector<GroupRun> runs, const std::string& what) {
   options.observer.on_run_finished = [progress](int, const TrainResult& r) { progress->finished(r); };
   print_resume_messages(options.observer, /*warnings_only=*/true);  // not a "from" line for each of up to 200 seeds
   options.stop_signal = install_stop_handlers();
-  std::cout << fmt::format("ddpg train: {} runs as one batched group on {} ({})\n", runs.size(),
-                           runs.front().config.device, what)
+  std::cout << fmt::format("ddpg train: {} runs as one batched group on {} ({})\nupdate: {}\n", runs.size(),
+                           runs.front().config.device, what,
+                           describe(choose_update(runs.front().config, resolve_device(runs.front().config.device),
+                                                  /*group=*/true)))
             << std::flush;
   const auto t0 = std::chrono::steady_clock::now();
   const std::vector<TrainResult> results = train_group(runs, options);
@@ -285,8 +286,9 @@ int run_train(const TrainArgs& args) {
     const std::string budget = (config.total_timesteps > 0 ? fmt::format("{} env steps", config.total_timesteps)
                                                            : fmt::format("{} episodes", config.episodes)) +
                                " (" + warmup + ")";
-    std::cout << fmt::format("ddpg train: {} / {} preset / {} noise / seed {} / {} on {} -> {}\n", config.env,
-                             config.preset, config.noise, config.seed, budget, config.device, run_dir)
+    std::cout << fmt::format("ddpg train: {} / {} preset / {} noise / seed {} / {} on {} -> {}\nupdate: {}\n",
+                             config.env, config.preset, config.noise, config.seed, budget, config.device, run_dir,
+                             describe(choose_update(config, resolve_device(config.device))))
               << std::flush;
     r = train(config, run_dir, options);
   }
@@ -323,19 +325,17 @@ int run_bench(const BenchArgs& args) {
   }
   const auto rows = run_benchmarks(o);
   const BuildInfo b = build_info();
-  Config probe = report_preset();
-  probe.device = o.device;
-  const DDPG agent(probe, 3, 1, resolve_device(o.device));
-  std::string engine = agent.uses_cpu_engine() ? "CPU engine (" + cpu_engine_build_description() + ")"
-                                               : "reference: the CPU engine does not run because " + agent.engine_reason();
-  if (!agent.device().is_cpu())
-    engine += "; training on " + agent.device().str() + ": BatchedDDPG (a run is a group of one), its update and "
-              "acting as CUDA graphs where they capture (each BatchedDDPG row's note says what ran)";
+  const UpdateChoice choice = choose_update(report_preset(), resolve_device(o.device));
+  std::string engine = choice.path == UpdatePath::kCpuEngine ? describe(choice)
+                       : choice.path == UpdatePath::kBatched ? "on " + resolve_device(o.device).str() + ": " + choice.why
+                                                             : describe(choice);
+  if (choice.path == UpdatePath::kBatched)
+    engine += " (each BatchedDDPG row's note says what ran)";
   if (args.json) {
     nlohmann::json j;
     j["torch"] = b.torch_version;
     j["blas"] = b.blas_at_runtime;
-    j["cpu_engine"] = agent.uses_cpu_engine();
+    j["cpu_engine"] = choice.path == UpdatePath::kCpuEngine;
     j["engine"] = engine;
     j["threads"] = o.threads;
     j["device"] = o.device;

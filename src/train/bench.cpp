@@ -14,8 +14,8 @@
 
 #include "ddpg/agent/batched_ddpg.h"
 #include "ddpg/train/build_info.h"
-#include "ddpg/agent/cpu_engine.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/update.h"
+#include "ddpg/train/replay_buffer.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/train/trainer.h"
@@ -104,18 +104,19 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
     std::string declined;  // why the CPU engine does not train this network, if it does not
     for (const char* engine : {"auto", "reference"}) {
       e.engine = engine;
-      const DDPG probe(e, obs, act, resolve_device(o.device));
-      const bool fast = probe.uses_cpu_engine();
+      const UpdateChoice choice = choose_update(e, resolve_device(o.device));
+      const bool fast = choice.path == UpdatePath::kCpuEngine;
+      const bool on_cpu = resolve_device(o.device).is_cpu();
       // Where the CPU engine declines the network (batch norm), the reference row alone says why.
-      if (e.engine == "auto" && !fast && probe.device().is_cpu()) {
-        declined = probe.engine_reason();
+      if (e.engine == "auto" && !fast && on_cpu) {
+        declined = choice.why.substr(choice.why.find("declines: ") + 10);
         continue;
       }
       const TrainResult r = train_in_scratch_dir(e);
-      const std::string path = fast                       ? "CPU engine"
-                               : !probe.device().is_cpu() ? "on " + probe.device().str()
-                               : declined.empty()         ? "reference"
-                                                          : "reference: the CPU engine declines it (" + declined + ")";
+      const std::string path = fast      ? "CPU engine"
+                               : !on_cpu ? "on " + resolve_device(o.device).str()
+                               : declined.empty() ? "reference"
+                                                  : "reference: the CPU engine declines it (" + declined + ")";
       rows.push_back({fmt::format("train {}, {}{}", o.train_env, arm.name, e.engine == "reference" ? ", reference" : ""),
                       r.steps_per_second, "steps/s",
                       fmt::format("{} nets, batch {}, {} env steps, 1 critic update per step; {}",
@@ -153,11 +154,8 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     std::string engine, suffix;
   };
   std::vector<Path> paths{{"reference", ""}};
-  {
-    Config probe = report_preset();
-    DDPG agent(probe, 3, 1, device);
-    if (agent.uses_cpu_engine()) paths = {{"auto", ""}, {"reference", ", reference"}};
-  }
+  if (choose_update(report_preset(), device).path == UpdatePath::kCpuEngine)
+    paths = {{"auto", ""}, {"reference", ", reference"}};
   auto path_note = [&](const Path& p) {
     return std::string(p.engine == "auto" ? "CPU engine" : device.is_cpu() ? "reference" : "reference on " + device.str());
   };
@@ -168,8 +166,9 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     torch::manual_seed(0);
     for (int batch : {64, 256}) {
       c.batch_size = batch;
-      DDPG agent(c, 3, 1, device);
-      ReplayBuffer replay(c.buffer_size, 3, 1, device);
+      c.device = device.str();
+      const std::unique_ptr<Update> agent = make_update({c}, 3, 1, device, /*group=*/false);
+      ReplayBuffer replay(c.buffer_size, 3, 1);
       Rng rng(1);
       std::vector<float> s(3), a(1);
       for (int i = 0; i < c.buffer_size; ++i) {
@@ -177,44 +176,46 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         a[0] = static_cast<float>(rng.uniform(-1, 1));
         replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
       }
+      const auto update = [&] {
+        replay.sample_rows(batch, rng, agent->minibatch(0));
+        agent->update({true});
+      };
       // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
-      for (int i = 0; i < 200; ++i) agent.update(replay.sample(batch, rng));
-      const double t = time_per_call(o.seconds, [&] { agent.update(replay.sample(batch, rng)); }, device);
+      for (int i = 0; i < 200; ++i) update();
+      const double t = time_per_call(o.seconds, update, device);
       rows.push_back({fmt::format("update, batch {}{}", batch, path.suffix), t * 1e3, "ms",
                       "sample + critic + actor + soft updates; " + path_note(path)});
       if (batch != 256) continue;
-      rows.push_back({"ATen calls per update" + path.suffix,
-                      aten_calls_per_call([&] { agent.update(replay.sample(batch, rng)); }), "calls",
+      rows.push_back({"ATen calls per update" + path.suffix, aten_calls_per_call(update), "calls",
                       "recorded operator calls, nested ones included, sampling included"});
       if (&path == &paths.front()) {
-        const double ts = time_per_call(o.seconds / 4, [&] { replay.sample(batch, rng); }, device);
-        rows.push_back({"replay sample, batch 256", ts * 1e6, "us",
-                        device.is_cpu() ? "indices + row copies" : "indices + index_select"});
+        const double ts = time_per_call(o.seconds / 4, [&] { replay.sample_rows(batch, rng, agent->minibatch(0)); },
+                                        device);
+        rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + row copies"});
       }
       std::vector<float> mu(1);
-      const double ta = time_per_call(o.seconds / 4, [&] { agent.act(s.data(), mu.data()); }, device);
-      rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us", "DDPG::act; " + path_note(path)});
-      // Acting in training: right after an in-place change of the actor's weights.
-      const double tu = time_per_call(o.seconds / 4, [&] {
-        torch::NoGradGuard no_grad;
-        agent.actor->linear3->bias.add_(0.0);  // an in-place write, as each update makes
-        agent.act(s.data(), mu.data());
-      }, device);
-      rows.push_back({"actor forward after a weight change" + path.suffix, tu * 1e6, "us",
-                      "as in training (one update per action); " + path_note(path)});
+      const double ta = time_per_call(o.seconds / 4, [&] { agent->act(s.data(), mu.data()); }, device);
+      rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us",
+                      "Update::act; " + path_note(path)});
     }
 
     // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay.
     if (&path == &paths.front() && (device.is_cuda() || o.batched)) {
       for (auto [k, batch] : std::vector<std::pair<int, int>>{{1, 64}, {1, 256}, {10, 256}, {40, 256}, {200, 256}}) {
-        std::vector<Config> configs(static_cast<std::size_t>(k), report_preset());
-        for (int i = 0; i < k; ++i) configs[static_cast<std::size_t>(i)].seed = static_cast<std::uint64_t>(i + 1);
-        for (auto& cf : configs) cf.batch_size = batch;
+        std::vector<std::unique_ptr<AgentState>> starts;
+        std::vector<const AgentState*> views;
+        Config cf = report_preset();
+        cf.batch_size = batch;
+        for (int i = 0; i < k; ++i) {
+          cf.seed = static_cast<std::uint64_t>(i + 1);
+          starts.push_back(initial_state(cf, 3, 1, torch::kCPU));
+          views.push_back(starts.back().get());
+        }
         device_memory_peak(device);  // resets the peak
-        BatchedDDPG agents(configs, 3, 1, device);
+        BatchedDDPG agents(views, device);
         Rng rng(2);
         for (int i = 0; i < k; ++i) {
-          float* rows = agents.minibatch_rows(i);
+          float* rows = agents.minibatch(i);
           for (std::int64_t j = 0; j < batch * agents.batch_row_size(); ++j) rows[j] = static_cast<float>(rng.uniform(-1, 1));
         }
         const std::vector<bool> all(static_cast<std::size_t>(k), true);
@@ -224,7 +225,7 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
         if (const std::int64_t peak = device_memory_peak(device); peak >= 0)
           rows.push_back({fmt::format("device memory of {} agents, batch {}", k, batch), peak / 1e6, "MB",
                           fmt::format("peak allocated; BatchedDDPG::device_bytes estimates {:.1f} MB",
-                                      BatchedDDPG::device_bytes(configs.front(), 3, 1, k) / 1e6)});
+                                      BatchedDDPG::device_bytes(cf, 3, 1, k) / 1e6)});
       }
     }
 

@@ -15,7 +15,6 @@
 #include <torch/cuda.h>
 #include <torch/version.h>
 
-#include "ddpg/agent/cpu_engine.h"
 #include "ddpg/envs/registry.h"
 #ifdef DDPG_HAVE_MUJOCO
 #include "ddpg/envs/mujoco_env.h"
@@ -93,21 +92,6 @@ std::string describe_build() {
   s += "BLAS (loaded): " + b.blas_at_runtime + "\n";
   s += "threads: LibTorch " + std::to_string(b.torch_threads) + ", BLAS " +
        (b.blas_threads < 0 ? std::string("n/a") : std::to_string(b.blas_threads)) + "\n";
-#ifdef DDPG_HAVE_BLAS
-  s += "update on the CPU: the CPU engine (" + cpu_engine_build_description() +
-       "); the reference (autograd + torch::optim::Adam) with engine = \"reference\"\n";
-#else
-  s += "update on the CPU: the reference (autograd + torch::optim::Adam): the CPU engine is " +
-       cpu_engine_build_description() + "\n";
-#endif
-#ifdef DDPG_HAVE_CUDA
-  s += "update on CUDA: BatchedDDPG (a single run is a group of one), its update and acting replayed as CUDA "
-       "graphs (cuda_graphs = true; a capture that fails or whose first replay disagrees falls back to the eager "
-       "batched update, with a warning); cuda_graphs = false runs it eagerly; engine = \"reference\" runs a single "
-       "run's reference update eagerly\n";
-#else
-  s += "update on CUDA: none, this LibTorch has no CUDA\n";
-#endif
   std::string ids;
   for (const auto& id : registered_env_ids()) ids += (ids.empty() ? "" : ", ") + id;
   s += "environments: " + ids +

@@ -6,45 +6,31 @@
 
 namespace ddpg {
 
-ReplayBuffer::ReplayBuffer(std::int64_t capacity, std::int64_t observation_size,
-                           std::int64_t action_size, torch::Device device, bool with_replacement)
+ReplayBuffer::ReplayBuffer(std::int64_t capacity, std::int64_t observation_size, std::int64_t action_size,
+                           bool with_replacement)
     : capacity_(capacity),
       observation_size_(observation_size),
       action_size_(action_size),
-      device_(device),
       with_replacement_(with_replacement),
       taken_(with_replacement ? 0 : static_cast<std::size_t>(capacity), 0) {
   if (capacity < 1) throw std::invalid_argument("replay capacity must be >= 1");
-  const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  const auto f = torch::TensorOptions().dtype(torch::kFloat32);
   states = torch::zeros({capacity, observation_size}, f);
   actions = torch::zeros({capacity, action_size}, f);
   rewards = torch::zeros({capacity, 1}, f);
   next_states = torch::zeros({capacity, observation_size}, f);
   terminals = torch::zeros({capacity, 1}, f);
-  index_cpu_ = torch::zeros({0}, torch::kInt64);
 }
 
 void ReplayBuffer::add(const float* state, const float* action, double reward,
                        const float* next_state, bool terminated) {
   const std::int64_t i = position_;
-  if (device_.is_cpu()) {
-    // Write straight into the ring's memory.
-    std::copy(state, state + observation_size_, states.data_ptr<float>() + i * observation_size_);
-    std::copy(action, action + action_size_, actions.data_ptr<float>() + i * action_size_);
-    rewards.data_ptr<float>()[i] = static_cast<float>(reward);
-    std::copy(next_state, next_state + observation_size_,
-              next_states.data_ptr<float>() + i * observation_size_);
-    terminals.data_ptr<float>()[i] = terminated ? 1.0f : 0.0f;
-  } else {
-    auto row = [](const float* p, std::int64_t n) {
-      return torch::from_blob(const_cast<float*>(p), {n}, torch::kFloat32);
-    };
-    states[i].copy_(row(state, observation_size_));
-    actions[i].copy_(row(action, action_size_));
-    rewards[i].fill_(static_cast<float>(reward));
-    next_states[i].copy_(row(next_state, observation_size_));
-    terminals[i].fill_(terminated ? 1.0f : 0.0f);
-  }
+  // Straight into the ring's memory.
+  std::copy(state, state + observation_size_, states.data_ptr<float>() + i * observation_size_);
+  std::copy(action, action + action_size_, actions.data_ptr<float>() + i * action_size_);
+  rewards.data_ptr<float>()[i] = static_cast<float>(reward);
+  std::copy(next_state, next_state + observation_size_, next_states.data_ptr<float>() + i * observation_size_);
+  terminals.data_ptr<float>()[i] = terminated ? 1.0f : 0.0f;
   position_ = (position_ + 1) % capacity_;
   if (size_ < capacity_) ++size_;
 }
@@ -105,7 +91,6 @@ void ReplayBuffer::draw_indices(std::int64_t batch_size, Rng& rng) {
 }
 
 void ReplayBuffer::sample_rows(std::int64_t batch_size, Rng& rng, float* rows) {
-  if (!device_.is_cpu()) throw std::logic_error("sample_rows reads a replay memory in host memory");
   draw_indices(batch_size, rng);
   const std::int64_t o = observation_size_, a = action_size_;
   const float* s = states.data_ptr<float>();
@@ -123,40 +108,5 @@ void ReplayBuffer::sample_rows(std::int64_t batch_size, Rng& rng, float* rows) {
   }
 }
 
-const Batch& ReplayBuffer::sample(std::int64_t batch_size, Rng& rng) {
-  draw_indices(batch_size, rng);
-  if (index_cpu_.numel() != batch_size) {
-    index_cpu_ = torch::empty({batch_size}, torch::kInt64);
-    index_device_ = device_.is_cpu() ? index_cpu_ : torch::empty({batch_size}, torch::dtype(torch::kInt64).device(device_));
-    const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
-    batch_ = {torch::empty({batch_size, observation_size_}, f), torch::empty({batch_size, action_size_}, f),
-              torch::empty({batch_size, 1}, f), torch::empty({batch_size, observation_size_}, f),
-              torch::empty({batch_size, 1}, f)};
-  }
-  const std::int64_t* out = indices_.data();
-  if (device_.is_cpu()) {
-    // Row copies straight from the ring (what index_select does, without its dispatch).
-    auto gather = [&](const torch::Tensor& from, torch::Tensor& to) {
-      const std::int64_t width = from.size(1);
-      const float* src = from.data_ptr<float>();
-      float* dst = to.data_ptr<float>();
-      for (std::int64_t k = 0; k < batch_size; ++k) std::copy_n(src + out[k] * width, width, dst + k * width);
-    };
-    gather(states, batch_.states);
-    gather(actions, batch_.actions);
-    gather(rewards, batch_.rewards);
-    gather(next_states, batch_.next_states);
-    gather(terminals, batch_.terminals);
-    return batch_;
-  }
-  std::copy_n(out, batch_size, index_cpu_.data_ptr<std::int64_t>());
-  index_device_.copy_(index_cpu_, /*non_blocking=*/false);
-  torch::index_select_out(batch_.states, states, 0, index_device_);
-  torch::index_select_out(batch_.actions, actions, 0, index_device_);
-  torch::index_select_out(batch_.rewards, rewards, 0, index_device_);
-  torch::index_select_out(batch_.next_states, next_states, 0, index_device_);
-  torch::index_select_out(batch_.terminals, terminals, 0, index_device_);
-  return batch_;
-}
 
 }  // namespace ddpg

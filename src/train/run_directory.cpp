@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include "ddpg/base/errors.h"
+#include "ddpg/agent/agent_state.h"
 #include "ddpg/policy/policy.h"
 
 namespace ddpg {
@@ -64,16 +65,16 @@ CheckpointPart RunDirectory::checkpoint_part() {
           }};
 }
 
-void RunDirectory::finish(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata,
+void RunDirectory::finish(const AgentState& agent, const ActionMap& actions, const PolicyMetadata& metadata,
                           const RunSummary& summary) {
   agent.save(path("agent.pt"));
-  export_actor(agent.actor, actions, metadata, path("actor.pt"));
+  export_actor(agent.actor(), actions, metadata, path("actor.pt"));
   write_run_summary(dir_, summary);
 }
 
-void RunDirectory::save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata) {
+void RunDirectory::save_best(const AgentState& agent, const ActionMap& actions, const PolicyMetadata& metadata) {
   agent.save(path("agent_best.pt"));
-  export_actor(agent.actor, actions, metadata, path("actor_best.pt"));
+  export_actor(agent.actor(), actions, metadata, path("actor_best.pt"));
 }
 
 }  // namespace ddpg

@@ -16,9 +16,9 @@
 
 #include "ddpg/train/action_map.h"
 #include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/agent/update.h"
 #include "ddpg/train/build_info.h"
 #include "ddpg/train/checkpoint.h"
-#include "ddpg/agent/ddpg.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/train/exploration.h"
@@ -70,134 +70,55 @@ void refuse_changes(const Config& original, const Config& now, const std::string
 
 // ---- the agents of a group ------------------------------------------------------------
 
-// What the loop asks of the agents of its runs (one agent per run).
+// The agents of a group's runs (one for a single run) with their replay memories: one Update
+// (update.h) trains them all, on the path choose_update() picks.
 class Agents {
  public:
-  virtual ~Agents() = default;
-  // mu(s_k) into mu[k] for the runs k in `who`.
-  virtual void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) = 0;
-  virtual ReplayBuffer& replay(int k) = 0;
-  // One update of each agent k in `who`, on a minibatch its sampling generator draws; its actor
-  // and targets too where `actor` says so (policy_frequency).
-  virtual void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) = 0;
-  virtual UpdateStats take_update_stats(int k) = 0;
-  // The noise-free policy of run k for its test episodes, in the actor's output units.
-  virtual DDPG& test_agent(int k) = 0;
-  // Run k's agent (networks, optimizers, sums) as a checkpoint part, and its final files.
-  virtual CheckpointPart agent_part(int k) = 0;
-  virtual const DDPG& final_agent(int k) = 0;
-};
-
-// A single run: DDPG itself (the CPU engine, or the reference).
-class OneAgent final : public Agents {
- public:
-  OneAgent(const Config& c, std::int64_t obs, std::int64_t act, torch::Device device)
-      : agent_(c, obs, act, device),
-        replay_(c.buffer_size, obs, act, device, c.replay_with_replacement),
-        batch_size_(c.batch_size) {}
-  void act(const std::vector<int>&, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
-    agent_.act(s[0], mu[0]);
-  }
-  ReplayBuffer& replay(int) override { return replay_; }
-  void update(const std::vector<int>&, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
-    agent_.update(replay_.sample(batch_size_, *sampling[0]), actor[0]);
-  }
-  UpdateStats take_update_stats(int) override { return agent_.take_update_stats(); }
-  DDPG& test_agent(int) override { return agent_; }
-  CheckpointPart agent_part(int) override {
-    return {"agent", [this](torch::serialize::OutputArchive& a) { agent_.save_state(a); },
-            [this](torch::serialize::InputArchive& a) { agent_.load_state(a); }};
-  }
-  const DDPG& final_agent(int) override { return agent_; }
-
- private:
-  DDPG agent_;
-  ReplayBuffer replay_;
-  int batch_size_;
-};
-
-// A group that BatchedDDPG does not compute (batch norm): each run its own DDPG, updated in turn.
-class SeparateAgents final : public Agents {
- public:
-  SeparateAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device) {
-    for (const auto& c : configs) {
-      torch::manual_seed(derive_seed(c.seed, kTorchInit));  // each run's own initial weights
-      agents_.push_back(std::make_unique<OneAgent>(c, obs, act, device));
-    }
-  }
-  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
-    for (std::size_t i = 0; i < who.size(); ++i) of(who[i]).act({who[i]}, {s[i]}, {mu[i]});
-  }
-  ReplayBuffer& replay(int k) override { return of(k).replay(k); }
-  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
-    for (std::size_t i = 0; i < who.size(); ++i) of(who[i]).update({who[i]}, {sampling[i]}, {actor[i]});
-  }
-  UpdateStats take_update_stats(int k) override { return of(k).take_update_stats(k); }
-  DDPG& test_agent(int k) override { return of(k).test_agent(k); }
-  CheckpointPart agent_part(int k) override { return of(k).agent_part(k); }
-  const DDPG& final_agent(int k) override { return of(k).final_agent(k); }
-
- private:
-  OneAgent& of(int k) { return *agents_[static_cast<std::size_t>(k)]; }
-  std::vector<std::unique_ptr<OneAgent>> agents_;
-};
-
-// A group: one BatchedDDPG for all runs, each run's replay memory in host
-// memory, and a CPU agent through which one run's agent is tested, saved and loaded.
-class BatchedAgents final : public Agents {
- public:
-  BatchedAgents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device,
-                const TrainObserver& observer)
-      : batched_(configs, obs, act, device, graph_options(observer)),
+  Agents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device, bool group,
+         const TrainObserver& observer)
+      : update_(make_update(configs, obs, act, device, group, graph_options(observer))),
         obs_(obs),
         act_(act),
         batch_size_(configs.front().batch_size) {
+    for (const auto& c : configs)
+      replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act, c.replay_with_replacement));
     Config cpu = configs.front();
     cpu.device = "cpu";
-    cpu.engine = "auto";
-    scratch_ = std::make_unique<DDPG>(cpu, obs, act, torch::kCPU);
-    for (const auto& c : configs)
-      replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act, torch::kCPU, c.replay_with_replacement));
-    obs_rows_.assign(static_cast<std::size_t>(batched_.size() * obs), 0.0f);
-    mu_rows_.assign(static_cast<std::size_t>(batched_.size() * act), 0.0f);
-    updating_.assign(static_cast<std::size_t>(batched_.size()), false);
-    actor_updating_.assign(static_cast<std::size_t>(batched_.size()), false);
+    loading_ = blank_state(cpu, obs, act, torch::kCPU);
+    obs_rows_.assign(static_cast<std::size_t>(update_->size() * obs), 0.0f);
+    mu_rows_.assign(static_cast<std::size_t>(update_->size() * act), 0.0f);
+    updating_.assign(static_cast<std::size_t>(update_->size()), false);
+    actor_updating_.assign(static_cast<std::size_t>(update_->size()), false);
   }
-  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) override {
+  // mu(s_k) into mu[k] for the runs k in `who`.
+  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) {
     for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + who[i] * obs_);
-    batched_.act(obs_rows_.data(), mu_rows_.data());
+    update_->act(obs_rows_.data(), mu_rows_.data());
     for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
   }
-  ReplayBuffer& replay(int k) override { return *replays_[static_cast<std::size_t>(k)]; }
-  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) override {
+  ReplayBuffer& replay(int k) { return *replays_[static_cast<std::size_t>(k)]; }
+  // One update of each agent k in `who`, on a minibatch its sampling generator draws from its replay
+  // memory; its actor and targets too where `actor` says so (policy_frequency).
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) {
     std::fill(updating_.begin(), updating_.end(), false);
     std::fill(actor_updating_.begin(), actor_updating_.end(), false);
     for (std::size_t i = 0; i < who.size(); ++i) {
-      replay(who[i]).sample_rows(batch_size_, *sampling[i], batched_.minibatch_rows(who[i]));
+      replay(who[i]).sample_rows(batch_size_, *sampling[i], update_->minibatch(who[i]));
       updating_[static_cast<std::size_t>(who[i])] = true;
       actor_updating_[static_cast<std::size_t>(who[i])] = actor[i];
     }
-    batched_.update(updating_, actor_updating_);
+    update_->update(updating_, actor_updating_);
   }
-  UpdateStats take_update_stats(int k) override { return batched_.take_update_stats(k); }
-  DDPG& test_agent(int k) override {
-    batched_.copy_agent(k, *scratch_);
-    return *scratch_;
-  }
-  CheckpointPart agent_part(int k) override {
-    return {"agent",
-            [this, k](torch::serialize::OutputArchive& a) {
-              batched_.copy_agent(k, *scratch_);
-              scratch_->save_state(a);
-            },
+  UpdateStats take_update_stats(int k) { return update_->take_update_stats(k); }
+  // Run k's agent as it is now: its test policy and its final files.
+  const AgentState& agent(int k) { return update_->agent(k); }
+  // Run k's agent (networks, Adam's state, sums) as a checkpoint part.
+  CheckpointPart agent_part(int k) {
+    return {"agent", [this, k](torch::serialize::OutputArchive& a) { update_->agent(k).save_state(a); },
             [this, k](torch::serialize::InputArchive& a) {
-              scratch_->load_state(a);
-              batched_.load_agent(k, *scratch_);
+              loading_->load_state(a);
+              update_->load_agent(k, *loading_);
             }};
-  }
-  const DDPG& final_agent(int k) override {
-    batched_.copy_agent(k, *scratch_);
-    return *scratch_;
   }
 
  private:
@@ -208,11 +129,11 @@ class BatchedAgents final : public Agents {
     return g;
   }
 
-  BatchedDDPG batched_;
+  std::unique_ptr<Update> update_;
   std::int64_t obs_, act_;
   int batch_size_;
-  std::unique_ptr<DDPG> scratch_;
   std::vector<std::unique_ptr<ReplayBuffer>> replays_;
+  std::unique_ptr<AgentState> loading_;  // a checkpoint's agent, on its way in
   std::vector<float> obs_rows_, mu_rows_;
   std::vector<bool> updating_, actor_updating_;
 };
@@ -361,7 +282,7 @@ class Run {
       summary.best_after_episode = p_.best_after_episode;
       summary.best_total_steps = p_.best_total_steps;
     }
-    files_.finish(agents.final_agent(index_), actions_,
+    files_.finish(agents.agent(index_), actions_,
                   policy_metadata(config_, env_->spec(), p_.total_steps, result.episodes, result.final_test_mean),
                   summary);
     return result;
@@ -405,7 +326,7 @@ class Run {
   // Exported one run at a time: a group's agents pass through one CPU agent.
   void export_test_policy(Agents& agents) {
     test_policy_.emplace(Policy::of_actor(
-        agents.test_agent(index_).actor, actions_,
+        agents.agent(index_).actor(), actions_,
         policy_metadata(config_, env_->spec(), p_.total_steps, ending_->after_episode + 1, 0.0)));
   }
 
@@ -445,7 +366,7 @@ class Run {
     p_.best_test_mean = mean;
     p_.best_after_episode = after_episode;
     p_.best_total_steps = p_.total_steps;
-    files_.save_best(agents.test_agent(index_), actions_,
+    files_.save_best(agents.agent(index_), actions_,
                      policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, mean));
   }
 
@@ -635,21 +556,16 @@ std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agen
   return results;
 }
 
-std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, bool batched, const torch::Device& device,
+std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, const torch::Device& device, bool group,
                                     const TrainObserver& observer) {
   const auto env = make_env(configs.front().env);
   const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
-  if (!batched) {
-    torch::manual_seed(derive_seed(configs.front().seed, kTorchInit));  // the networks' initial weights
-    return std::make_unique<OneAgent>(configs.front(), obs, act, device);
+  if (group && configs.size() > 1 && observer.on_warning) {
+    const UpdateChoice choice = choose_update(configs.front(), device, /*group=*/true);
+    if (choice.path != UpdatePath::kBatched)
+      observer.on_warning(0, choice.why.substr(0, choice.why.find(';')) + "; each run trains on its own, one after another");
   }
-  if (const std::string why = BatchedDDPG::unsupported(configs.front()); !why.empty()) {
-    if (observer.on_warning && configs.size() > 1)
-      observer.on_warning(0, "BatchedDDPG does not train this group: " + why +
-                                 "; each run trains with DDPG's reference update, one after another");
-    return std::make_unique<SeparateAgents>(configs, obs, act, device);
-  }
-  return std::make_unique<BatchedAgents>(configs, obs, act, device, observer);  // each agent from its own seed's stream
+  return std::make_unique<Agents>(configs, obs, act, device, group, observer);  // each agent from its own seed's stream
 }
 
 void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch& found) {
@@ -657,14 +573,9 @@ void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch
     for (const auto& p : found.problems) observer.on_warning(run, "skipping " + p);
 }
 
-// A single run goes through DDPG; on CUDA with the default engine, through a batch of one (CUDA graphs).
-bool single_run_batched(const Config& c, const torch::Device& device) {
-  return device.is_cuda() && c.engine == "auto" && BatchedDDPG::unsupported(c).empty();
-}
-
 TrainResult train_one(const Config& config, const std::string& run_dir, bool resuming, const TrainOptions& options) {
   const torch::Device device = resolve_device(config.device);
-  auto agents = make_agents({config}, single_run_batched(config, device), device, options.observer);
+  auto agents = make_agents({config}, device, /*group=*/false, options.observer);
   std::vector<std::unique_ptr<Run>> runs;
   if (!resuming) {
     runs.push_back(std::make_unique<Run>(0, config, RunDirectory::create(run_dir, config)));
@@ -731,16 +642,10 @@ void check_group_fits(const Config& c, std::int64_t runs, std::int64_t replay_tr
 }
 
 namespace {
-// What the runs of one group share. Not here: what BatchedDDPG keeps per agent (actor_lr, critic_lr,
-// tau), and what the update never sees (seeds, noise, budgets).
-constexpr const char* kGroupKeys[] = {"env", "actor_hidden", "critic_hidden", "critic_action_layer", "batch_norm",
-                                      "target_batch_norm", "gamma", "batch_size", "critic_weight_decay",
-                                      "mask_terminals", "policy_frequency", "device", "engine", "cuda_graphs"};
-
-// The group keys in which two configs differ, as "key (a vs b), ...".
+// The group keys (BatchedDDPG::shared_keys) in which two configs differ, as "key (a vs b), ...".
 std::string group_differences(const Config& a, const Config& b) {
   std::string out;
-  for (const char* k : kGroupKeys)
+  for (const auto& k : BatchedDDPG::shared_keys())
     if (value_text(a, k) != value_text(b, k))
       out += fmt::format("{}{} ({} vs {})", out.empty() ? "" : ", ", k, value_text(a, k), value_text(b, k));
   return out;
@@ -749,7 +654,7 @@ std::string group_differences(const Config& a, const Config& b) {
 
 std::string group_key(const Config& c) {
   std::string key;
-  for (const char* k : kGroupKeys) key += std::string(k) + "=" + value_text(c, k) + "\n";
+  for (const auto& k : BatchedDDPG::shared_keys()) key += k + "=" + value_text(c, k) + "\n";
   return key;
 }
 
@@ -820,7 +725,7 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
                                          latest[k].empty() ? RunDirectory::create(r.dir, r.config)
                                                            : RunDirectory::reopen(r.dir)));
   }
-  auto agents = make_agents(configs, /*batched=*/true, device, options.observer);
+  auto agents = make_agents(configs, device, /*group=*/true, options.observer);
   std::vector<bool> done(group.size(), false);
   for (std::size_t k = 0; k < group.size(); ++k) {
     if (latest[k].empty()) continue;

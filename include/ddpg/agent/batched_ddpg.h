@@ -9,8 +9,9 @@
 // summed loss differentiates into each agent's own gradient, and an agent
 // that is not updating this step (in its warm-up, or finished) is left exactly
 // as it was. Each agent is the experiment of its own seed: it starts from the
-// weights a single run of that seed builds, and copy_agent() / load_agent()
-// move it to and from an ordinary DDPG, whose checkpoints and files it uses.
+// state it is built from (a single run's start, initial_state()), and agent()
+// / load_agent() move it out to and in from an AgentState, whose checkpoints
+// and files it uses.
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -20,24 +21,16 @@
 #include <torch/optim/adam.h>
 #include <torch/types.h>
 
-#include "ddpg/base/config.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/agent_state.h"
 #include "ddpg/agent/networks.h"
+#include "ddpg/agent/update.h"
+#include "ddpg/base/config.h"
 
 namespace ddpg {
 
 class CopyFence;
 class GraphApi;
 class GraphedCall;
-
-// How a BatchedDDPG captures its update and acting (cuda_graph.h).
-struct GraphOptions {
-  // The graph API of each captured call; empty: CUDA's, where the device is CUDA and the config's
-  // cuda_graphs is on. Tests pass a stand-in to exercise the fallback without a GPU.
-  std::function<std::unique_ptr<GraphApi>()> api;
-  // Where the one warning goes when a capture is given up; empty: a line on stderr.
-  std::function<void(const std::string&)> warn;
-};
 
 // Adam (torch::optim::Adam's formula: L2 weight decay into the gradient) on K
 // agents' parameters, all in one tensor p, element i belonging to agent
@@ -49,45 +42,44 @@ void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp
                  torch::Tensor& step, const torch::Tensor& update, const torch::Tensor& agent_of,
                  const torch::Tensor& lr, const torch::optim::AdamOptions& options);
 
-class BatchedDDPG {
+class BatchedDDPG final : public Update {
  public:
-  // One agent per config; they differ at most in what the update does not see (seed, noise,
-  // budgets) and in the per-agent values actor_lr, critic_lr and tau (a sweep trains as one
-  // group): group_key() is what they share. Agent k starts from the weights of a single run of configs[k].
-  // configs[0].cuda_graphs = false runs every update and action as it is.
-  BatchedDDPG(const std::vector<Config>& configs, std::int64_t observation_size, std::int64_t action_size,
-              torch::Device device, GraphOptions graphs = {});
-  ~BatchedDDPG();
+  // The config keys whose values the agents of one group share: the networks, the update's
+  // hyperparameters but the per-agent ones (actor_lr, critic_lr, tau: [K] tensors here), the env (its
+  // shapes) and the device. Noise, budgets and seeds are each run's own anyway.
+  static const std::vector<std::string>& shared_keys();
+  // Why BatchedDDPG cannot train agents of these specs ("" when it can): it computes dense layers,
+  // not batch normalization.
+  static std::string declines(const NetworkSpec& actor, const NetworkSpec& critic);
+
+  // One agent per start state, each trained from it: they share shared_keys() (their configs'
+  // values) and may differ in actor_lr, critic_lr and tau. On `device`; the first config's
+  // cuda_graphs = false runs every update and action as it is.
+  BatchedDDPG(const std::vector<const AgentState*>& starts, torch::Device device, GraphOptions graphs = {});
+  ~BatchedDDPG() override;
   BatchedDDPG(const BatchedDDPG&) = delete;
   BatchedDDPG& operator=(const BatchedDDPG&) = delete;
 
-  std::int64_t size() const { return k_; }
   // Whether the update runs as a replayed CUDA graph by now, and which path runs and why.
   bool update_captured() const;
   std::string graph_status() const;
   torch::Device device() const { return device_; }
 
+  std::int64_t size() const override { return k_; }
   // mu(s) of every agent for one observation each: observations [K, obs], actions [K, act], host memory.
-  void act(const float* observations, float* actions);
+  void act(const float* observations, float* actions) override;
+  // Agent k's minibatch rows (ReplayBuffer::sample_rows), in host memory the device copies from.
+  float* minibatch(std::int64_t k) override;
+  void update(const std::vector<bool>& updating, const std::vector<bool>& actor_updating = {}) override;
+  UpdateStats take_update_stats(std::int64_t k) override;
+  // Agent k copied out into a CPU state (valid until the next call), and agent k given `from`.
+  const AgentState& agent(std::int64_t k) override;
+  void load_agent(std::int64_t k, const AgentState& from) override;
+  // Agent k into `to` (networks, Adam's state, running sums); `to` has this group's shapes.
+  void copy_agent(std::int64_t k, AgentState& to) const;
+  std::string describe() const override { return "BatchedDDPG, " + graph_status(); }
 
-  // Where agent k's minibatch goes before update(): N rows of s, a, r, s', terminal
-  // (ReplayBuffer::sample_rows), in host memory the device copies from.
-  float* minibatch_rows(std::int64_t k);
-  // One update of the agents whose `updating` is true, on their minibatches; of those, the agents
-  // whose `actor_updating` is false step only their critic (policy_frequency). Empty: all that update.
-  void update(const std::vector<bool>& updating, const std::vector<bool>& actor_updating = {});
-  // Agent k's means since its last take_update_stats().
-  UpdateStats take_update_stats(std::int64_t k);
-
-  // Agent k into an ordinary agent (networks, optimizers' state, running sums) and back.
-  void copy_agent(std::int64_t k, DDPG& to) const;
-  void load_agent(std::int64_t k, const DDPG& from);
-
-  std::int64_t batch_row_size() const { return 2 * obs_ + act_ + 2; }
-
-  // Why BatchedDDPG cannot train agents of this config ("" when it can): it computes dense layers,
-  // not batch normalization. The trainer then trains each run with DDPG's reference update.
-  static std::string unsupported(const Config& config);
+  std::int64_t batch_row_size() const { return minibatch_row_size(obs_, act_); }
 
   // An estimate of the bytes that `agents` agents of this config hold on their device while they
   // train: parameters, gradients, Adam's moments, the targets, the per-element agent indices, the
@@ -116,7 +108,7 @@ class BatchedDDPG {
   void update_on_device();  // the update itself, on batch_ and updating_
   void act_on_device();
   // Agent k's slice of a network, as one parameter tensor per module parameter (layers() order).
-  static void copy_slice(const Net& net, std::int64_t k, torch::nn::Module& to);
+  static void copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to);
   static void load_slice(Net& net, std::int64_t k, const torch::nn::Module& from);
   torch::Tensor agent_block(const Net& net, const torch::Tensor& flat, std::int64_t k, std::size_t param) const;
 
@@ -134,6 +126,8 @@ class BatchedDDPG {
   std::vector<std::int64_t> counts_, actor_counts_;          // updates per agent since its stats were taken
   std::unique_ptr<CopyFence> inputs_copied_, observations_copied_;  // guard the pinned host copies
   std::unique_ptr<GraphedCall> update_call_, act_call_;
+  std::vector<double> actor_lr_, critic_lr_;  // per agent, for the states copied out
+  std::unique_ptr<AgentState> scratch_;       // agent(k)'s copy
 };
 
 }  // namespace ddpg

@@ -1,9 +1,9 @@
 #pragma once
-// The fast path of DDPG::update and DDPG::act on the CPU.
+// The CPU engine: the fast path of one agent's update and acting on the CPU.
 //
-// The same update as the reference in ddpg.cpp (autograd, torch::optim::Adam,
-// the report's order), computed as plain loops over the networks' own
-// parameter memory and torch::optim::Adam's own state, with the matrix
+// The same update as the reference (reference_update.h: autograd,
+// torch::optim::Adam, the report's order), computed as plain loops over the
+// agent's own parameter and Adam memory (agent_state.h), with the matrix
 // products in the BLAS that the build links (cblas_sgemm). What it leaves out
 // is LibTorch's per-op dispatch and allocation, most of an update's time for
 // networks this small (BENCHMARKS.md).
@@ -22,35 +22,44 @@
 #include <torch/optim/adam.h>
 
 #include "ddpg/agent/networks.h"
+#include "ddpg/agent/update.h"
 
 namespace ddpg {
 
-class DDPG;
-struct Batch;
-struct UpdateSums;
-
-// Why the engine cannot run `agent` ("" when it can): a build without a BLAS,
-// a device other than the CPU, a network or optimizer it does not compute.
-std::string cpu_engine_unsupported(const DDPG& agent);
 // The BLAS and the vector code the engine was built with, for --version and bench.
 std::string cpu_engine_build_description();
 
-class CpuEngine {
+class CpuEngine final : public Update {
  public:
-  // Binds to the agent's networks, optimizers and running sums; cpu_engine_unsupported() must be "".
-  CpuEngine(DDPG& agent, UpdateSums& sums);
-  ~CpuEngine();
+  // Why the engine cannot train networks of these specs on `device` ("" when it can): a build
+  // without a BLAS, a device other than the CPU, a network it does not compute.
+  static std::string declines(const NetworkSpec& actor, const NetworkSpec& critic, const torch::Device& device);
+
+  // Trains `state` (which must outlive it; declines() must be "" for it): its networks' and Adam's own
+  // memory, which never moves (agent_state.h).
+  explicit CpuEngine(AgentState& state);
+  ~CpuEngine() override;
   CpuEngine(const CpuEngine&) = delete;
   CpuEngine& operator=(const CpuEngine&) = delete;
 
+  // The reference's update and acting (reference_update.h), computed here.
   void update(const Batch& batch, bool update_actor = true);
-  void act(const float* observation, float* action);
-  // After something gave the parameters or the optimizer state new memory (a checkpoint load).
-  void rebind();
+  void act_one(const float* observation, float* action);
+
+  std::int64_t size() const override { return 1; }
+  void act(const float* observations, float* actions) override { act_one(observations, actions); }
+  float* minibatch(std::int64_t) override { return rows_.rows(); }
+  void update(const std::vector<bool>& updating, const std::vector<bool>& actor) override;
+  UpdateStats take_update_stats(std::int64_t k) override;
+  const AgentState& agent(std::int64_t) override { return state_; }
+  void load_agent(std::int64_t, const AgentState& from) override { state_.assign(from); }
+  std::string describe() const override { return "the CPU engine (" + cpu_engine_build_description() + ")"; }
 
  private:
   struct Impl;
+  AgentState& state_;
   std::unique_ptr<Impl> impl_;
+  MinibatchRows rows_;
 };
 
 // The engine's pieces, on raw row-major float32 arrays. A dense layer is
@@ -77,17 +86,15 @@ class Mlp {
     std::vector<double> sums;
   };
 
-  // Reads the parameters' current memory; again after anything replaces it.
-  void bind();
   void forward(const float* x, const float* second, Index rows, Tape& tape) const;
   // From dL/d(output) [rows, out]: with weight_grads, every layer's dW and db;
   // with d_second, dL/d(second input) [rows, second size]. Stops where nothing more is needed.
   void backward(const Tape& tape, const float* d_out, Index rows, bool weight_grads, float* d_second,
                 Scratch& scratch);
-  // The network on one input row (acting).
+  // The network on one input row (acting), through transposed weights kept from one call to the
+  // next; after the weights changed, weights_changed() first.
   void forward_one(const float* x, float* y);
-  // After the engine wrote the weights itself (the tensors' version counters do not see that).
-  void parameters_changed() { one_stale_ = true; }
+  void weights_changed() { one_stale_ = true; }
 
   struct Layer {
     torch::nn::Linear linear{nullptr};
@@ -101,9 +108,8 @@ class Mlp {
   Index second_size = 0;
 
  private:
-  // forward_one's transposed weights, the weight versions they were made from, its hidden rows.
+  // forward_one's transposed weights and its hidden rows.
   std::vector<std::vector<float>> one_wt_;
-  std::vector<std::int64_t> one_versions_, one_versions_now_;
   bool one_stale_ = true;
   std::vector<float> one_h_[2];
 };

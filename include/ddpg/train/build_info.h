@@ -20,7 +20,8 @@ struct BuildInfo {
 };
 
 BuildInfo build_info();
-// Multi-line human-readable form of build_info(), for `ddpg --version`.
+// Multi-line human-readable form of build_info(), for `ddpg --version` (which adds the update
+// paths, update.h's describe_update_paths()).
 std::string describe_build();
 
 // Sets LibTorch's intra-op threads to `threads` and OpenBLAS's own pool to 1

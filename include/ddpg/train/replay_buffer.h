@@ -1,6 +1,8 @@
 #pragma once
 // The replay memory R of Algorithm 1: a fixed-capacity ring of preallocated
-// tensors on the training device, holding (s, a, r, s', terminated).
+// tensors in host memory, holding (s, a, r, s', terminated). Minibatches are
+// drawn into the rows the update reads (Update::minibatch, update.h), and the
+// update moves them to its device.
 #include <cstdint>
 #include <vector>
 
@@ -11,33 +13,22 @@
 
 namespace ddpg {
 
-// A minibatch: views of preallocated tensors, overwritten by the next sample().
-struct Batch {
-  torch::Tensor states;       // [N, obs]
-  torch::Tensor actions;      // [N, act]
-  torch::Tensor rewards;      // [N, 1]
-  torch::Tensor next_states;  // [N, obs]
-  torch::Tensor terminals;    // [N, 1], 1.0 where s' is a true terminal state
-};
-
 class ReplayBuffer {
  public:
   // with_replacement: a minibatch's indices are drawn independently (SB3's ReplayBuffer, CleanRL);
   // without (the default): N distinct ones, as the report's random.sample.
   ReplayBuffer(std::int64_t capacity, std::int64_t observation_size, std::int64_t action_size,
-               torch::Device device = torch::kCPU, bool with_replacement = false);
+               bool with_replacement = false);
 
   // Overwrites the oldest transition once full.
   void add(const float* state, const float* action, double reward, const float* next_state,
            bool terminated);
 
   // N transitions drawn uniformly: distinct ones (without replacement within the batch, like the
-  // reference's random.sample), or independently when with_replacement. Requires size() >= N.
-  const Batch& sample(std::int64_t batch_size, Rng& rng);
-  // The same draw as sample(), written as N packed rows of s, a, r, s', terminal
-  // (obs + act + 1 + obs + 1 floats each) at `rows` (BatchedDDPG::minibatch_rows).
+  // reference's random.sample), or independently when with_replacement; written as N packed rows of
+  // s, a, r, s', terminal (obs + act + 1 + obs + 1 floats each) at `rows`. Requires size() >= N.
   void sample_rows(std::int64_t batch_size, Rng& rng, float* rows);
-  // The indices the last sample() drew.
+  // The indices the last sample_rows() drew.
   const std::vector<std::int64_t>& last_indices() const { return indices_; }
 
   std::int64_t size() const { return size_; }
@@ -55,10 +46,7 @@ class ReplayBuffer {
 
   std::int64_t capacity_, observation_size_, action_size_;
   std::int64_t size_ = 0, position_ = 0;
-  torch::Device device_;
   bool with_replacement_;
-  Batch batch_;
-  torch::Tensor index_cpu_, index_device_;
   std::vector<std::int64_t> indices_;
   std::vector<std::uint32_t> taken_;  // generation stamps: no allocation per sample
   std::uint32_t generation_ = 0;

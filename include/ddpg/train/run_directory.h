@@ -9,13 +9,14 @@
 #include "ddpg/train/checkpoint.h"
 #include "ddpg/base/config.h"
 #include "ddpg/base/run_summary.h"
-#include "ddpg/agent/ddpg.h"
+#include "ddpg/agent/update_stats.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/base/run_files.h"
 
 namespace ddpg {
 
 class ActionMap;
+class AgentState;
 struct PolicyMetadata;
 
 // One training episode: a row of episodes.csv.
@@ -43,9 +44,9 @@ class RunDirectory {
   // The CSVs' lengths; loading it cuts them back to the checkpoint's rows.
   CheckpointPart checkpoint_part();
   // agent.pt, actor.pt (TorchScript, policy.h) and summary.json.
-  void finish(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata, const RunSummary& summary);
+  void finish(const AgentState& agent, const ActionMap& actions, const PolicyMetadata& metadata, const RunSummary& summary);
   // keep_best: agent_best.pt and actor_best.pt, the networks and policy of the best test mean so far.
-  void save_best(const DDPG& agent, const ActionMap& actions, const PolicyMetadata& metadata);
+  void save_best(const AgentState& agent, const ActionMap& actions, const PolicyMetadata& metadata);
 
   std::string path(const std::string& name) const;
   const std::string& dir() const { return dir_; }
