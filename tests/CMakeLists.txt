@@ -30,6 +30,7 @@ add_executable(ddpg_tests
   policy_test.cpp
   statistics_test.cpp
   cpu_engine_test.cpp
+  update_math_test.cpp
   batched_ddpg_test.cpp
   cuda_test.cpp)
 target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_study ddpg_dep_toml GTest::gtest_main)

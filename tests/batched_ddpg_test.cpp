@@ -64,9 +64,15 @@ TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
 // whole-agent budget of tests/cpu_engine_test.cpp (0.25% of how far training
 // moved each network over 10 updates, plus the in-place updates' rounding).
 TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
-  for (const bool paper : {false, true}) {
-    SCOPED_TRACE(paper ? "paper preset" : "report preset");
+  for (const int setup : {0, 1, 2}) {
+    const bool paper = setup == 1;
+    SCOPED_TRACE(setup == 0 ? "report preset" : setup == 1 ? "paper preset" : "three hidden layers");
     Config c = paper ? paper_preset() : Config{};
+    if (setup == 2) {
+      c.actor_hidden = {64, 32, 16};
+      c.critic_hidden = {48, 24, 12};
+      c.critic_action_layer = 3;
+    }
     c.batch_norm = false;  // BatchedDDPG declines it (BatchedDDPG.DeclinesBatchNorm)
     c.engine = "reference";
     c.seed = 4;

@@ -135,9 +135,10 @@ TEST(Config, ErrorsNameTheKeyAndSource) {
       {"tau=0", "'tau'"},           {"tau=1.5", "'tau'"},          {"gamma=-0.1", "'gamma'"},
       {"gamma=1.01", "'gamma'"},    {"actor_lr=0", "'actor_lr'"},  {"critic_lr=-1", "'critic_lr'"},
       {"episodes=0", "'episodes'"}, {"batch_size=20000", "'batch_size'"},
-      {"actor_hidden=0,64", "'actor_hidden'"}, {"critic_hidden=64", "'critic_hidden'"},
+      {"actor_hidden=0,64", "'actor_hidden'"}, {"critic_hidden=64,-3", "'critic_hidden'"},
       {"noise=pink", "'noise'"},    {"env=CartPole-v1", "'env'"},  {"ou_reset=sometimes", "'ou_reset'"},
-      {"threads=0", "'threads'"},   {"eps_decay=0", "'eps_decay'"}, {"critic_action_layer=3", "'critic_action_layer'"},
+      {"threads=0", "'threads'"},   {"eps_decay=0", "'eps_decay'"}, {"critic_action_layer=4", "'critic_action_layer'"},
+      {"critic_action_layer=0", "'critic_action_layer'"},
   };
   for (const auto& [assignment, key] : bad) {
     Config d;
@@ -148,6 +149,17 @@ TEST(Config, ErrorsNameTheKeyAndSource) {
   }
   EXPECT_EQ(error_of([] { validate(report_preset(), "x"); }), "");
   EXPECT_EQ(error_of([] { validate(paper_preset(), "x"); }), "");
+  // Any number of hidden layers; the action joins at one of the critic's layers.
+  for (const char* ok : {"actor_hidden=64", "critic_hidden=32,32,32", "actor_hidden=[]", "critic_action_layer=3"}) {
+    Config d;
+    apply_override(d, ok);
+    EXPECT_EQ(error_of([&] { validate(d, "x"); }), "") << ok;
+  }
+  Config one_layer;
+  apply_override(one_layer, "critic_hidden=64");
+  apply_override(one_layer, "critic_action_layer=3");
+  msg = error_of([&] { validate(one_layer, "x"); });
+  EXPECT_NE(msg.find("must be a layer of the critic: 1 to 2"), std::string::npos) << msg;
 }
 
 }  // namespace

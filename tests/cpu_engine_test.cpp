@@ -99,8 +99,13 @@ TEST_F(CpuEngine, OneLayerForwardWithinTheRoundingBudget) {
            {256, 4, 256}, {256, 256, 64}, {256, 64, 1}, {64, 401, 300}, {100, 3, 37}, {1, 3, 256}}) {
     for (auto act : {Activation::kNone, Activation::kRelu, Activation::kTanh}) {
       SCOPED_TRACE(testing::Message() << rows << "x" << in << " -> " << out << " activation " << static_cast<int>(act));
-      torch::nn::Linear linear(in, out);
-      cpu::Mlp net({{{linear, act}}}, 0, false);
+      NetworkSpec spec;  // one layer: no hidden ones
+      spec.input_size = in;
+      spec.output_size = out;
+      spec.output_activation = act;
+      const NetworkImpl layer(spec);
+      const torch::nn::Linear& linear = layer.linear[0];
+      cpu::Mlp net(layer, false);
       const auto x = torch::randn({rows, in});
       const auto y = output_of(run_forward(net, x, {}), rows, out);
       auto expected = at::addmm(linear->bias, x, linear->weight.t());
@@ -116,8 +121,14 @@ TEST_F(CpuEngine, OneLayerBackwardWithinTheRoundingBudget) {
   torch::NoGradGuard no_grad;
   for (auto [rows, in, out] : std::vector<std::array<std::int64_t, 3>>{{256, 4, 256}, {256, 256, 64}, {64, 401, 300}, {100, 3, 37}}) {
     SCOPED_TRACE(testing::Message() << rows << "x" << in << " -> " << out);
-    torch::nn::Linear linear(in, out);
-    cpu::Mlp net({{{linear, Activation::kNone}}, /*second_input_layer=*/0}, /*second_input_size=*/1, true);
+    NetworkSpec spec;  // one layer whose input is concat(x, a)
+    spec.input_size = in - 1;
+    spec.second_input_size = 1;
+    spec.second_input_layer = 0;
+    spec.output_size = out;
+    const NetworkImpl layer(spec);
+    const torch::nn::Linear& linear = layer.linear[0];
+    cpu::Mlp net(layer, true);
     const auto x = torch::randn({rows, in - 1}), a = torch::randn({rows, 1}), dy = torch::randn({rows, out});
     const auto tape = run_forward(net, x, a);
     cpu::Mlp::Scratch scratch;
@@ -135,37 +146,40 @@ TEST_F(CpuEngine, OneLayerBackwardWithinTheRoundingBudget) {
   }
 }
 
-// The networks as the engine computes them from layers(), against their forward():
+// The networks as the engine computes them from their specs, against their forward():
 // the propagated forward budget, and gradients as accurate as autograd's own.
 TEST_F(CpuEngine, NetworksMatchTheirForwardAndAutograd) {
   const std::int64_t rows = 64, obs = 3, act = 2;
   Actor actor = test::make_actor(obs, act, {256, 64});
   Critic critic1 = test::make_critic(obs, act, {256, 64}, 1), critic2 = test::make_critic(obs, act, {400, 300}, 2, 3e-3);
+  Critic critic3 = test::make_critic(obs, act, {64, 32, 16}, 3);  // three hidden layers, the action at the third
   const auto s = torch::randn({rows, obs}), a = torch::rand({rows, act}) * 2 - 1;
 
   // The actor: forward budget layer by layer, on the reference's activations.
   {
-    cpu::Mlp net(actor->layers(), 0, true);
+    cpu::Mlp net(*actor, true);
     const auto tape = run_forward(net, s, {});
     torch::NoGradGuard no_grad;
     auto x = s;
     auto e = torch::zeros({rows, obs}, torch::kFloat64);
-    const auto layers = actor->layers().layers;
-    for (std::size_t l = 0; l < layers.size(); ++l) {
-      auto y = at::addmm(layers[l].linear->bias, x, layers[l].linear->weight.t());
-      y = layers[l].activation == Activation::kRelu ? y.relu() : y.tanh();
-      e = layer_budget(x, layers[l].linear->weight, layers[l].linear->bias, e, y, layers[l].activation);
+    for (std::size_t l = 0; l < actor->linear.size(); ++l) {
+      const torch::nn::Linear& linear = actor->linear[l];
+      const Activation a = actor->spec.activation(l);
+      auto y = at::addmm(linear->bias, x, linear->weight.t());
+      y = a == Activation::kRelu ? y.relu() : y.tanh();
+      e = layer_budget(x, linear->weight, linear->bias, e, y, a);
       x = y;
     }
     EXPECT_TRUE(within(output_of(tape, rows, act), actor->forward(s), e));
   }
   // Gradients of every network against autograd, in float32 and in float64.
-  auto check_gradients = [&](torch::nn::Module& module, const LayerStack& stack, std::int64_t second_size,
+  auto check_gradients = [&](NetworkImpl& module,
                              const std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&)>& forward,
                              const torch::Tensor& second) {
-    cpu::Mlp net(stack, second_size, true);
+    const std::int64_t second_size = module.spec.second_input_layer >= 0 ? module.spec.second_input_size : 0;
+    cpu::Mlp net(module, true);
     const auto tape = run_forward(net, s, second);
-    const std::int64_t out = stack.layers.back().linear->weight.size(0);
+    const std::int64_t out = module.spec.output_size;
     const auto d_out = torch::randn({rows, out});
     cpu::Mlp::Scratch scratch;
     auto d_second = torch::zeros({rows, std::max<std::int64_t>(second_size, 1)});
@@ -201,10 +215,10 @@ TEST_F(CpuEngine, NetworksMatchTheirForwardAndAutograd) {
     module.to(torch::kFloat32);
     EXPECT_TRUE(as_accurate(output_of(tape, rows, out), y32, y64)) << "forward";
   };
-  check_gradients(*actor, actor->layers(), 0, [&](const torch::Tensor& x, const torch::Tensor&) { return actor->forward(x); }, {});
-  for (Critic* c : {&critic1, &critic2}) {
+  check_gradients(*actor, [&](const torch::Tensor& x, const torch::Tensor&) { return actor->forward(x); }, {});
+  for (Critic* c : {&critic1, &critic2, &critic3}) {
     SCOPED_TRACE(testing::Message() << "critic, action at layer " << (*c)->spec.second_input_layer + 1);
-    check_gradients(**c, (*c)->layers(), act, [&](const torch::Tensor& x, const torch::Tensor& u) { return (*c)->forward(x, u); }, a);
+    check_gradients(**c, [&](const torch::Tensor& x, const torch::Tensor& u) { return (*c)->forward(x, u); }, a);
   }
 }
 
@@ -331,6 +345,19 @@ TEST_F(CpuEngine, WholeAgentPaperPresetTrainsLikeTheReference) {
   expect_same_training(train_side_by_side(c, 3, 2, kUpdates));
 }
 
+// Any number of hidden layers, the action joining the critic at any of them: one hidden layer, and three.
+TEST_F(CpuEngine, WholeAgentOfOtherDepthsTrainsLikeTheReference) {
+  Config shallow;
+  shallow.actor_hidden = {64};
+  shallow.critic_hidden = {64};
+  expect_same_training(train_side_by_side(shallow, 3, 1, kUpdates));
+  Config deep;
+  deep.actor_hidden = {64, 32, 16};
+  deep.critic_hidden = {48, 24, 12};
+  deep.critic_action_layer = 3;
+  expect_same_training(train_side_by_side(deep, 3, 2, kUpdates));
+}
+
 // The paper's batch normalization and the delayed actor (policy_frequency): the engine declines the
 // first, naming why, and the reference trains it; it computes the second, as the reference does.
 TEST_F(CpuEngine, DeclinesBatchNormAndComputesTheDelayedActor) {
@@ -371,10 +398,12 @@ TEST_F(CpuEngine, ActingMatchesTheActorWithinTheBudget) {
     engine.act(ptr(obs), &a);
     auto x = obs;
     auto e = torch::zeros({1, 3}, torch::kFloat64);
-    for (const auto& l : agent.actor()->layers().layers) {
-      auto y = at::addmm(l.linear->bias, x, l.linear->weight.t());
-      y = l.activation == Activation::kRelu ? y.relu() : y.tanh();
-      e = layer_budget(x, l.linear->weight, l.linear->bias, e, y, l.activation);
+    for (std::size_t l = 0; l < agent.actor()->linear.size(); ++l) {
+      const torch::nn::Linear& linear = agent.actor()->linear[l];
+      const Activation act = agent.actor()->spec.activation(l);
+      auto y = at::addmm(linear->bias, x, linear->weight.t());
+      y = act == Activation::kRelu ? y.relu() : y.tanh();
+      e = layer_budget(x, linear->weight, linear->bias, e, y, act);
       x = y;
     }
     EXPECT_TRUE(within(torch::tensor({{a}}), agent.actor().ptr()->forward(obs), e));

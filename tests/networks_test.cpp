@@ -22,9 +22,9 @@ TEST(Networks, ActorShapesAndNamesMatchReportModel) {
   Actor actor = make_actor(3, 1);
   EXPECT_EQ(names(*actor), (std::vector<std::string>{"linear1.weight", "linear1.bias", "linear2.weight",
                                                      "linear2.bias", "linear3.weight", "linear3.bias"}));
-  EXPECT_EQ(actor->linear1->weight.sizes(), (std::vector<std::int64_t>{256, 3}));
-  EXPECT_EQ(actor->linear2->weight.sizes(), (std::vector<std::int64_t>{64, 256}));
-  EXPECT_EQ(actor->linear3->weight.sizes(), (std::vector<std::int64_t>{1, 64}));
+  EXPECT_EQ(actor->linear[0]->weight.sizes(), (std::vector<std::int64_t>{256, 3}));
+  EXPECT_EQ(actor->linear[1]->weight.sizes(), (std::vector<std::int64_t>{64, 256}));
+  EXPECT_EQ(actor->linear[2]->weight.sizes(), (std::vector<std::int64_t>{1, 64}));
   const auto y = actor->forward(torch::randn({5, 3}) * 100);
   EXPECT_EQ(y.sizes(), (std::vector<std::int64_t>{5, 1}));
   EXPECT_LE(y.abs().max().item<float>(), 1.0f);  // tanh output
@@ -34,31 +34,31 @@ TEST(Networks, ActorIsReluReluTanh) {
   torch::manual_seed(1);
   Actor actor = make_actor(2, 2, {4, 3});
   const auto x = torch::randn({6, 2});
-  auto h = torch::relu(torch::mm(x, actor->linear1->weight.t()) + actor->linear1->bias);
-  h = torch::relu(torch::mm(h, actor->linear2->weight.t()) + actor->linear2->bias);
-  const auto expected = torch::tanh(torch::mm(h, actor->linear3->weight.t()) + actor->linear3->bias);
+  auto h = torch::relu(torch::mm(x, actor->linear[0]->weight.t()) + actor->linear[0]->bias);
+  h = torch::relu(torch::mm(h, actor->linear[1]->weight.t()) + actor->linear[1]->bias);
+  const auto expected = torch::tanh(torch::mm(h, actor->linear[2]->weight.t()) + actor->linear[2]->bias);
   EXPECT_TRUE(torch::allclose(actor->forward(x), expected, 1e-6, 1e-6));
 }
 
 TEST(Networks, CriticTakesConcatAtFirstLayer) {
   torch::manual_seed(2);
   Critic critic = make_critic(3, 1);
-  EXPECT_EQ(critic->linear1->weight.sizes(), (std::vector<std::int64_t>{256, 4}));
-  EXPECT_EQ(critic->linear3->weight.sizes(), (std::vector<std::int64_t>{1, 64}));
+  EXPECT_EQ(critic->linear[0]->weight.sizes(), (std::vector<std::int64_t>{256, 4}));
+  EXPECT_EQ(critic->linear[2]->weight.sizes(), (std::vector<std::int64_t>{1, 64}));
   const auto s = torch::randn({7, 3}), a = torch::randn({7, 1});
-  auto h = torch::relu(torch::mm(torch::cat({s, a}, 1), critic->linear1->weight.t()) + critic->linear1->bias);
-  h = torch::relu(torch::mm(h, critic->linear2->weight.t()) + critic->linear2->bias);
-  const auto expected = torch::mm(h, critic->linear3->weight.t()) + critic->linear3->bias;
+  auto h = torch::relu(torch::mm(torch::cat({s, a}, 1), critic->linear[0]->weight.t()) + critic->linear[0]->bias);
+  h = torch::relu(torch::mm(h, critic->linear[1]->weight.t()) + critic->linear[1]->bias);
+  const auto expected = torch::mm(h, critic->linear[2]->weight.t()) + critic->linear[2]->bias;
   EXPECT_TRUE(torch::allclose(critic->forward(s, a), expected, 1e-5, 1e-6));
 }
 
 TEST(Networks, PaperCriticTakesActionAtSecondLayer) {
   torch::manual_seed(3);
   Critic critic = make_critic(3, 1, {400, 300}, /*action_layer=*/2, /*final_layer_init=*/3e-3);
-  EXPECT_EQ(critic->linear1->weight.sizes(), (std::vector<std::int64_t>{400, 3}));
-  EXPECT_EQ(critic->linear2->weight.sizes(), (std::vector<std::int64_t>{300, 401}));
-  EXPECT_LE(critic->linear3->weight.abs().max().item<float>(), 3e-3f);
-  EXPECT_LE(critic->linear3->bias.abs().max().item<float>(), 3e-3f);
+  EXPECT_EQ(critic->linear[0]->weight.sizes(), (std::vector<std::int64_t>{400, 3}));
+  EXPECT_EQ(critic->linear[1]->weight.sizes(), (std::vector<std::int64_t>{300, 401}));
+  EXPECT_LE(critic->linear[2]->weight.abs().max().item<float>(), 3e-3f);
+  EXPECT_LE(critic->linear[2]->bias.abs().max().item<float>(), 3e-3f);
   EXPECT_EQ(critic->forward(torch::randn({2, 3}), torch::randn({2, 1})).sizes(), (std::vector<std::int64_t>{2, 1}));
 }
 
@@ -66,9 +66,9 @@ TEST(Networks, DefaultInitIsPyTorchLinear) {
   // nn.Linear: W, b ~ U(+-1/sqrt(fan_in)).
   torch::manual_seed(4);
   Actor actor = make_actor(3, 1);
-  EXPECT_LE(actor->linear1->weight.abs().max().item<float>(), 1.0f / std::sqrt(3.0f));
-  EXPECT_GT(actor->linear1->weight.abs().max().item<float>(), 0.5f);
-  EXPECT_LE(actor->linear2->bias.abs().max().item<float>(), 1.0f / 16.0f);
+  EXPECT_LE(actor->linear[0]->weight.abs().max().item<float>(), 1.0f / std::sqrt(3.0f));
+  EXPECT_GT(actor->linear[0]->weight.abs().max().item<float>(), 0.5f);
+  EXPECT_LE(actor->linear[1]->bias.abs().max().item<float>(), 1.0f / 16.0f);
 }
 
 TEST(Networks, SoftUpdateArithmetic) {
@@ -88,20 +88,35 @@ TEST(Networks, SoftUpdateArithmetic) {
   for (std::size_t i = 0; i < t.size(); ++i) EXPECT_TRUE(torch::equal(other->parameters()[i], s[i]));
 }
 
-// layers() lists the registered layers in order, with the activations forward() applies
-// (cpu_engine_test.cpp checks that the engine computes the same function from it).
-TEST(Networks, LayersDescribeTheRegisteredModules) {
-  Actor actor = make_actor(3, 1);
-  const auto a = actor->layers();
-  ASSERT_EQ(a.layers.size(), 3u);
-  EXPECT_EQ(a.layers[0].linear.get(), actor->linear1.get());
-  EXPECT_EQ(a.layers[2].linear.get(), actor->linear3.get());
-  EXPECT_EQ(a.layers[2].activation, Activation::kTanh);
-  EXPECT_EQ(a.second_input_layer, -1);
-  Critic report = make_critic(3, 1), paper = make_critic(3, 1, {400, 300}, 2);
-  EXPECT_EQ(report->layers().second_input_layer, 0);
-  EXPECT_EQ(paper->layers().second_input_layer, 1);
-  EXPECT_EQ(report->layers().layers[2].activation, Activation::kNone);
+// The spec is the one source of the shapes: what it says of each layer is the registered module's
+// shape, for any number of hidden layers (cpu_engine_test.cpp checks that the engine computes the same
+// function from it).
+TEST(Networks, TheSpecDescribesTheRegisteredModules) {
+  for (const std::vector<std::int64_t>& hidden : {std::vector<std::int64_t>{256, 64}, {32}, {16, 8, 4}, {}}) {
+    SCOPED_TRACE(testing::Message() << hidden.size() << " hidden layers");
+    Actor actor = make_actor(3, 2, hidden);
+    const NetworkSpec& a = actor->spec;
+    ASSERT_EQ(actor->linear.size(), hidden.size() + 1);
+    std::int64_t count = 0;
+    for (std::size_t l = 0; l < a.layer_count(); ++l) {
+      EXPECT_EQ(actor->linear[l]->weight.sizes(), (std::vector<std::int64_t>{a.layer_output(l), a.layer_in(l)}));
+      EXPECT_EQ(a.activation(l), l + 1 == a.layer_count() ? Activation::kTanh : Activation::kRelu);
+    }
+    for (const auto& p : actor->parameters()) count += p.numel();
+    EXPECT_EQ(a.parameter_count(), count);
+    EXPECT_EQ(actor->forward(torch::randn({5, 3})).sizes(), (std::vector<std::int64_t>{5, 2}));
+  }
+  Critic report = make_critic(3, 1), paper = make_critic(3, 1, {400, 300}, 2), deep = make_critic(3, 1, {8, 8, 8}, 3);
+  EXPECT_EQ(report->spec.second_input_layer, 0);
+  EXPECT_EQ(report->spec.layer_in(0), 4);
+  EXPECT_EQ(paper->spec.second_input_layer, 1);
+  EXPECT_EQ(paper->spec.layer_in(1), 401);
+  EXPECT_EQ(deep->linear[2]->weight.size(1), 9);
+  EXPECT_EQ(report->spec.activation(2), Activation::kNone);
+  Critic bn = make_critic(3, 1, {400, 300}, 2, 3e-3, /*batch_norm=*/true);
+  std::int64_t count = 0;
+  for (const auto& p : bn->parameters()) count += p.numel();
+  EXPECT_EQ(bn->spec.parameter_count(), count);
 }
 
 // The paper's batch normalization: the state input and every actor layer's input; the critic's
@@ -132,9 +147,9 @@ TEST(Networks, BatchNormWhereThePaperPutsIt) {
       const auto var = train ? x.var(0, /*unbiased=*/false) : bn->running_var;
       return (x - mean) / torch::sqrt(var + bn->options.eps()) * bn->weight + bn->bias;
     };
-    auto h = torch::relu(paper->linear1(norm(paper->norm[0], s)));
-    h = torch::relu(paper->linear2(torch::cat({norm(paper->norm[1], h), a}, 1)));
-    return paper->linear3(h);
+    auto h = torch::relu(paper->linear[0](norm(paper->norm[0], s)));
+    h = torch::relu(paper->linear[1](torch::cat({norm(paper->norm[1], h), a}, 1)));
+    return paper->linear[2](h);
   };
   paper->train();
   const auto expected_train = manual(true);

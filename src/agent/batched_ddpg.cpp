@@ -1,6 +1,7 @@
 #include "ddpg/agent/batched_ddpg.h"
 
 #include <cmath>
+#include <numeric>
 #include <iostream>
 
 #include <torch/torch.h>
@@ -34,17 +35,15 @@ void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp
 
 namespace {
 
-// Each module parameter of a network in layers() order: the weight, then the bias, of each layer.
-std::vector<torch::Tensor> layer_parameters(const LayerStack& stack) {
+// Each layer's weight, then its bias: a network's parameters in the order make_net() lays them out.
+std::vector<torch::Tensor> layer_parameters(const NetworkImpl& net) {
   std::vector<torch::Tensor> out;
-  for (const auto& l : stack.layers) {
-    out.push_back(l.linear->weight);
-    out.push_back(l.linear->bias);
+  for (const auto& l : net.linear) {
+    out.push_back(l->weight);
+    out.push_back(l->bias);
   }
   return out;
 }
-
-LayerStack layers_of(const torch::nn::Module& net) { return dynamic_cast<const NetworkImpl&>(net).layers(); }
 
 }  // namespace
 
@@ -61,10 +60,10 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   gamma_ = c.gamma;
   mask_terminals_ = c.mask_terminals;
 
-  actor_ = make_net(first.actor()->layers(), true);
-  critic_ = make_net(first.critic()->layers(), true);
-  actor_target_ = make_net(first.actor_target()->layers(), false);
-  critic_target_ = make_net(first.critic_target()->layers(), false);
+  actor_ = make_net(first.actor()->spec, true);
+  critic_ = make_net(first.critic()->spec, true);
+  actor_target_ = make_net(first.actor_target()->spec, false);
+  critic_target_ = make_net(first.critic_target()->spec, false);
   critic_.options = torch::optim::AdamOptions().weight_decay(c.critic_weight_decay);
   // What may differ per agent: the learning rates and tau, one value per agent as [K] tensors.
   std::vector<double> tau;
@@ -142,13 +141,8 @@ std::string BatchedDDPG::declines(const NetworkSpec& actor, const NetworkSpec& c
 std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::int64_t act, std::int64_t agents) {
   // Counted per agent from the shapes make_net() and update_on_device() use (4-byte floats,
   // 8-byte indices), then multiplied; BENCHMARKS.md compares it with what a GPU measured.
-  const std::int64_t a1 = c.actor_hidden.at(0), a2 = c.actor_hidden.at(1);
-  const std::int64_t c1 = c.critic_hidden.at(0), c2 = c.critic_hidden.at(1);
-  const std::int64_t critic_in1 = obs + (c.critic_action_layer == 1 ? act : 0);
-  const std::int64_t critic_in2 = c1 + (c.critic_action_layer == 2 ? act : 0);
-  const std::int64_t actor = obs * a1 + a1 + a1 * a2 + a2 + a2 * act + act;
-  const std::int64_t critic = critic_in1 * c1 + c1 + critic_in2 * c2 + c2 + c2 + 1;
-  const std::int64_t params = actor + critic;
+  const NetworkSpec actor = actor_spec(c, obs, act), critic = critic_spec(c, obs, act);
+  const std::int64_t params = actor.parameter_count() + critic.parameter_count();
   // Trained networks: flat, grad, two moments (4 B each) and agent_of (8 B); targets: flat and agent_of.
   const std::int64_t state = params * (4 * 4 + 8) + params * (4 + 8);
   // Adam's and the soft update's elementwise temporaries: about 15 per parameter, 4 B each.
@@ -156,9 +150,10 @@ std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::i
   // The minibatch, and activations: each of the update's 5 forward passes keeps a layer's
   // pre-activation and output, and the two backward passes as much again.
   const std::int64_t n = c.batch_size;
-  const std::int64_t widths = std::max(a1 + a2, c1 + c2) + obs + act + 1;
+  auto sum = [](const std::vector<std::int64_t>& v) { return std::accumulate(v.begin(), v.end(), std::int64_t{0}); };
+  const std::int64_t widths = std::max(sum(actor.hidden), sum(critic.hidden)) + obs + act + 1;
   const std::int64_t activations = n * widths * 2 * 5 * 2 * 4;
-  const std::int64_t minibatch = n * (2 * obs + act + 2) * 4;
+  const std::int64_t minibatch = n * minibatch_row_size(obs, act) * 4;
   return agents * (state + temporaries + activations + minibatch);
 }
 
@@ -168,13 +163,13 @@ std::string BatchedDDPG::graph_status() const {
   return "update " + update_call_->status() + "; acting " + act_call_->status();
 }
 
-BatchedDDPG::Net BatchedDDPG::make_net(const LayerStack& stack, bool trained) const {
+BatchedDDPG::Net BatchedDDPG::make_net(const NetworkSpec& spec, bool trained) const {
   Net net;
-  net.join = stack.second_input_layer;
+  net.join = spec.second_input_layer;
   std::int64_t size = 0;
-  for (const auto& l : stack.layers) {
-    const auto out = l.linear->weight.size(0), in = l.linear->weight.size(1);
-    net.layers.push_back({in, out, l.activation});
+  for (std::size_t l = 0; l < spec.layer_count(); ++l) {
+    const auto out = spec.layer_output(l), in = spec.layer_in(l);
+    net.layers.push_back({in, out, spec.activation(l)});
     size += k_ * (out * in + out);
   }
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
@@ -272,7 +267,7 @@ void BatchedDDPG::update_on_device() {
 
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2, each agent its own L
   const auto q = forward(critic_, s, a);
-  const auto critic_loss = (q - y).pow(2).mean({1, 2});
+  const auto critic_loss = squared_error(q, y).mean({1, 2});
   critic_.grad.zero_();
   critic_loss.sum().backward();  // the sum's gradient for agent k is that of agent k's own loss
   masked_adam(critic_.flat, critic_.grad, critic_.exp_avg, critic_.exp_avg_sq, critic_.step, updating_,
@@ -326,7 +321,7 @@ UpdateStats BatchedDDPG::take_update_stats(std::int64_t k) {
 
 void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to) {
   torch::NoGradGuard no_grad;
-  const auto params = layer_parameters(layers_of(to));
+  const auto params = layer_parameters(dynamic_cast<const NetworkImpl&>(to));
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
     params[2 * l].copy_(net.W[l][k]);
     params[2 * l + 1].copy_(net.b[l][k]);
@@ -335,7 +330,7 @@ void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, const torch::nn::Mo
 
 void BatchedDDPG::load_slice(Net& net, std::int64_t k, const torch::nn::Module& from) {
   torch::NoGradGuard no_grad;
-  const auto params = layer_parameters(layers_of(from));
+  const auto params = layer_parameters(dynamic_cast<const NetworkImpl&>(from));
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
     net.W[l][k].copy_(params[2 * l]);
     net.b[l][k].copy_(params[2 * l + 1]);

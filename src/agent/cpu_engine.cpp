@@ -158,23 +158,24 @@ float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
 }  // namespace
 
-Mlp::Mlp(const LayerStack& stack, Index second_input_size, bool trained) : join(stack.second_input_layer) {
-  for (const auto& l : stack.layers) {
+Mlp::Mlp(const NetworkImpl& network, bool trained)
+    : join(network.spec.second_input_layer), second_size(join >= 0 ? network.spec.second_input_size : 0) {
+  const NetworkSpec& spec = network.spec;
+  for (std::size_t l = 0; l < spec.layer_count(); ++l) {
     Layer layer;
-    layer.linear = l.linear;
-    layer.activation = l.activation;
-    layer.out = l.linear->weight.size(0);
-    layer.in = l.linear->weight.size(1);
+    layer.activation = spec.activation(l);
+    layer.out = spec.layer_output(l);
+    layer.in = spec.layer_in(l);
+    const torch::nn::Linear& linear = network.linear.at(l);
+    TORCH_CHECK(linear->weight.size(0) == layer.out && linear->weight.size(1) == layer.in,
+                "the CPU engine: a layer's weight does not have its spec's shape");
+    layer.W = ptr(linear->weight);  // the parameters' memory, which never moves (agent_state.h)
+    layer.b = ptr(linear->bias);
     if (trained) {
       layer.dW.resize(static_cast<std::size_t>(layer.out * layer.in));
       layer.db.resize(static_cast<std::size_t>(layer.out));
     }
     layers.push_back(std::move(layer));
-  }
-  second_size = join >= 0 ? second_input_size : 0;
-  for (auto& l : layers) {  // the parameters' memory, which never moves (agent_state.h)
-    l.W = ptr(l.linear->weight);
-    l.b = ptr(l.linear->bias);
   }
 }
 
@@ -322,10 +323,10 @@ struct CpuEngine::Impl {
 
   explicit Impl(AgentState& s)
       : state(s),
-        actor{cpu::Mlp(s.actor_->layers(), 0, true), s.actor_adam_},
-        critic{cpu::Mlp(s.critic_->layers(), s.action_size(), true), s.critic_adam_},
-        actor_target(s.actor_target_->layers(), 0, false),
-        critic_target(s.critic_target_->layers(), s.action_size(), false),
+        actor{cpu::Mlp(*s.actor_, true), s.actor_adam_},
+        critic{cpu::Mlp(*s.critic_, true), s.critic_adam_},
+        actor_target(*s.actor_target_, false),
+        critic_target(*s.critic_target_, false),
         seen_version(s.version()) {}
 
   static void soft_update(cpu::Mlp& target, const cpu::Mlp& source, float tau) {

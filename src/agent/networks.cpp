@@ -2,25 +2,32 @@
 
 #include <torch/torch.h>
 
+#include "ddpg/agent/update_math.h"
 #include "ddpg/base/config.h"
 
 namespace ddpg {
-namespace {
-
-torch::Tensor activate(const torch::Tensor& y, Activation a) {
-  if (a == Activation::kRelu) return torch::relu(y);
-  if (a == Activation::kTanh) return torch::tanh(y);
-  return y;
-}
-
-}  // namespace
 
 std::int64_t NetworkSpec::layer_input(std::size_t l) const {
   return l == 0 ? input_size : hidden.at(l - 1);
 }
 
+std::int64_t NetworkSpec::layer_in(std::size_t l) const {
+  return layer_input(l) + (static_cast<int>(l) == second_input_layer ? second_input_size : 0);
+}
+
 std::int64_t NetworkSpec::layer_output(std::size_t l) const {
   return l + 1 == layer_count() ? output_size : hidden.at(l);
+}
+
+Activation NetworkSpec::activation(std::size_t l) const {
+  return l + 1 == layer_count() ? output_activation : hidden_activation;
+}
+
+std::int64_t NetworkSpec::parameter_count() const {
+  std::int64_t n = 0;
+  for (std::size_t l = 0; l < layer_count(); ++l)
+    n += layer_in(l) * layer_output(l) + layer_output(l) + (normalizes(l) ? 2 * layer_input(l) : 0);
+  return n;
 }
 
 bool NetworkSpec::normalizes(std::size_t l) const {
@@ -53,10 +60,9 @@ NetworkSpec critic_spec(const Config& c, std::int64_t observation_size, std::int
 NetworkImpl::NetworkImpl(NetworkSpec spec_) : spec(std::move(spec_)) {
   const std::size_t L = spec.layer_count();
   for (std::size_t l = 0; l < L; ++l) {
-    const std::int64_t in =
-        spec.layer_input(l) + (static_cast<int>(l) == spec.second_input_layer ? spec.second_input_size : 0);
     // In the report's order: each layer's Linear, then its norm, so that one seed builds the same weights.
-    linear.push_back(register_module("linear" + std::to_string(l + 1), torch::nn::Linear(in, spec.layer_output(l))));
+    linear.push_back(register_module("linear" + std::to_string(l + 1),
+                                     torch::nn::Linear(spec.layer_in(l), spec.layer_output(l))));
     norm.push_back(spec.normalizes(l) ? register_module("bn" + std::to_string(l + 1),
                                                         torch::nn::BatchNorm1d(spec.layer_input(l)))
                                       : torch::nn::BatchNorm1d(nullptr));
@@ -74,17 +80,9 @@ torch::Tensor NetworkImpl::forward(const torch::Tensor& x, const torch::Tensor& 
   for (std::size_t l = 0; l < L; ++l) {
     if (norm[l]) y = norm[l]->forward(y);
     if (static_cast<int>(l) == spec.second_input_layer) y = torch::cat({y, second}, 1);
-    y = activate(linear[l]->forward(y), l + 1 == L ? spec.output_activation : spec.hidden_activation);
+    y = activate(linear[l]->forward(y), spec.activation(l));
   }
   return y;
-}
-
-LayerStack NetworkImpl::layers() const {
-  LayerStack s;
-  for (std::size_t l = 0; l < linear.size(); ++l)
-    s.layers.push_back({linear[l], l + 1 == linear.size() ? spec.output_activation : spec.hidden_activation});
-  s.second_input_layer = spec.second_input_layer;
-  return s;
 }
 
 ActorImpl::ActorImpl(const NetworkSpec& spec) : NetworkImpl(spec) {}

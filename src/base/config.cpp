@@ -48,9 +48,9 @@ const std::vector<Field>& fields() {
       {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
       {"keep_checkpoints", &Config::keep_checkpoints, "how many recent checkpoints to keep", "ours"},
       {"keep_best", &Config::keep_best, "also keep the policy of the best test mean: agent_best.pt, actor_best.pt", "ours"},
-      {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
-      {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes [h1, h2]", "report model.py [256, 64]; paper [400, 300]"},
-      {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1 or 2)", "report: 1; paper: 2"},
+      {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
+      {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
+      {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1: its input; up to its output layer)", "report: 1; paper: 2"},
       {"final_layer_init", &Config::final_layer_init, "U(+-x) init of both final layers; 0 = PyTorch default", "report: 0; paper: 3e-3"},
       {"batch_norm", &Config::batch_norm, "batch normalization of the state input, every actor layer's input and the critic's up to the action", "paper sec. 3 and 7; report: none"},
       {"target_batch_norm", &Config::target_batch_norm, "the target networks normalize with their running statistics (soft-updated, eval mode) or each minibatch's (batch, train mode)", "ours (the paper does not say)"},
@@ -341,12 +341,14 @@ void validate(const Config& c, const std::string& source) {
   if (c.final_test_episodes < 0) fail("final_test_episodes", "must be >= 0 (0: test_episodes)");
   if (c.checkpoint_every < 0) fail("checkpoint_every", "must be >= 0");
   if (c.keep_checkpoints < 1) fail("keep_checkpoints", "must be >= 1");
-  for (auto [key, hidden] : {std::pair{"actor_hidden", &c.actor_hidden}, std::pair{"critic_hidden", &c.critic_hidden}}) {
-    if (hidden->size() != 2) fail(key, "must list exactly 2 hidden sizes, e.g. [256, 64]");
+  for (auto [key, hidden] : {std::pair{"actor_hidden", &c.actor_hidden}, std::pair{"critic_hidden", &c.critic_hidden}})
     for (auto h : *hidden)
       if (h < 1) fail(key, "sizes must be >= 1");
-  }
-  if (c.critic_action_layer != 1 && c.critic_action_layer != 2) fail("critic_action_layer", "must be 1 or 2");
+  // The action joins the critic at one of its layers: the first (the report's) up to its output layer.
+  const int critic_layers = static_cast<int>(c.critic_hidden.size()) + 1;
+  if (c.critic_action_layer < 1 || c.critic_action_layer > critic_layers)
+    fail("critic_action_layer", fmt::format("must be a layer of the critic: 1 to {} (its {} hidden layers and the output)",
+                                            critic_layers, critic_layers - 1));
   if (!(c.final_layer_init >= 0 && c.final_layer_init < 1)) fail("final_layer_init", "must be in [0, 1)");
   if (c.target_batch_norm != "running" && c.target_batch_norm != "batch")
     fail("target_batch_norm", "must be running or batch, not '" + c.target_batch_norm + "'");

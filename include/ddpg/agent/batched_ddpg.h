@@ -103,11 +103,11 @@ class BatchedDDPG final : public Update {
     torch::Tensor lr;                         // [K] float64, each agent's learning rate (trained networks)
     torch::optim::AdamOptions options{1e-3};  // betas, eps and weight decay, shared
   };
-  Net make_net(const LayerStack& stack, bool trained) const;
+  Net make_net(const NetworkSpec& spec, bool trained) const;
   torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
   void update_on_device();  // the update itself, on batch_ and updating_
   void act_on_device();
-  // Agent k's slice of a network, as one parameter tensor per module parameter (layers() order).
+  // Agent k's slice of a network, as one tensor per module parameter (each layer's weight, then bias).
   static void copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to);
   static void load_slice(Net& net, std::int64_t k, const torch::nn::Module& from);
   torch::Tensor agent_block(const Net& net, const torch::Tensor& flat, std::int64_t k, std::size_t param) const;

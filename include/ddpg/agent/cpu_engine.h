@@ -11,9 +11,9 @@
 // It gives the same training as the reference up to float rounding, not the
 // same bits: tests/cpu_engine_test.cpp holds each piece to a float32 rounding
 // budget against its LibTorch op and checks whole agents against the
-// reference. It runs any network that layers() describes (networks.h): dense
-// layers with ReLU, tanh or no activation, and one second input joined by
-// concatenation.
+// reference. It runs any network a NetworkSpec describes (networks.h) but batch
+// normalization: any number of dense layers with ReLU, tanh or no activation,
+// and one second input joined by concatenation.
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -71,8 +71,9 @@ using Index = std::int64_t;
 // One network's forward and backward pass over its parameters' memory.
 class Mlp {
  public:
-  // trained: keeps gradient buffers (for the networks that Adam updates).
-  Mlp(const LayerStack& stack, Index second_input_size, bool trained);
+  // The network its spec describes, over the module's parameter memory (which never moves); trained:
+  // keeps gradient buffers (for the networks that Adam updates).
+  Mlp(const NetworkImpl& network, bool trained);
 
   // What a forward pass keeps for the backward pass; reused from call to call.
   struct Tape {
@@ -97,7 +98,6 @@ class Mlp {
   void weights_changed() { one_stale_ = true; }
 
   struct Layer {
-    torch::nn::Linear linear{nullptr};
     Activation activation;
     Index in = 0, out = 0;
     float *W = nullptr, *b = nullptr;

@@ -3,13 +3,14 @@
 // shaped like the report's Python classes: layers registered as linear1,
 // linear2, linear3, so state_dict keys match model.py's Actor and Critic.
 //
-// This is the one home of the network math. A NetworkSpec says what a network
-// is: its layer sizes, where the critic's action joins, the activations, the
-// output bound, batch normalization. The torch::nn modules compute it
-// (forward(), the reference), the CPU engine (cpu_engine.h) and the batched
-// agent (batched_ddpg.h) read the same spec through layers() and decline what
-// they do not compute, and the TorchScript export (policy.h) writes it out.
-// tests/cpu_engine_test.cpp fails when the paths disagree.
+// A NetworkSpec says what a network is: its layer sizes (any number of hidden
+// layers), where the critic's action joins, the activations, the output
+// bound, batch normalization. It is the one source of the networks' shapes:
+// the torch::nn modules compute it (forward(), the reference), the CPU engine
+// (cpu_engine.h) and the batched agent (batched_ddpg.h) read it beside the
+// modules' parameters and decline what they do not compute, the TorchScript
+// export (policy.h) writes it out, and BatchedDDPG::device_bytes counts it.
+// The per-element formulas are update_math.h's.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -43,24 +44,16 @@ struct NetworkSpec {
 
   std::size_t layer_count() const { return hidden.size() + 1; }
   std::int64_t layer_input(std::size_t l) const;  // the state-path input size of layer l
+  std::int64_t layer_in(std::size_t l) const;     // its Linear's input: the state path, and the second input where it joins
   std::int64_t layer_output(std::size_t l) const;
+  Activation activation(std::size_t l) const;     // the hidden activation, or the output's for the last layer
   bool normalizes(std::size_t l) const;  // whether layer l has a BatchNorm on its input
+  std::int64_t parameter_count() const;  // weights, biases and batch norm's scale and shift
 };
 
 // The specs of a config's networks, for observation and action sizes.
 NetworkSpec actor_spec(const Config& config, std::int64_t observation_size, std::int64_t action_size);
 NetworkSpec critic_spec(const Config& config, std::int64_t observation_size, std::int64_t action_size);
-
-// One dense layer as the fast paths see it: y = act(x W^T + b).
-struct DenseLayer {
-  torch::nn::Linear linear;
-  Activation activation;
-};
-// A network's dense layers in order, and where the second input joins (as NetworkSpec).
-struct LayerStack {
-  std::vector<DenseLayer> layers;
-  int second_input_layer = -1;
-};
 
 // A network as its spec says: linear1..N and, with batch norm, bn1..N (bn_l normalizes linear_l's
 // input). Train mode normalizes with each minibatch's statistics and updates the running ones;
@@ -68,22 +61,17 @@ struct LayerStack {
 struct NetworkImpl : torch::nn::Module {
   explicit NetworkImpl(NetworkSpec spec);
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& second = {});
-  LayerStack layers() const;
 
   NetworkSpec spec;
   std::vector<torch::nn::Linear> linear;      // linear1..N
   std::vector<torch::nn::BatchNorm1d> norm;   // bn1..N, empty ones where a layer has none
 };
 
-// Linear(obs, h1) - ReLU - Linear(h1, h2) - ReLU - Linear(h2, act) - tanh.
-// Output in [-1, 1]; the trainer decides whether to scale it to the env bounds.
+// The report's: Linear(obs, h1) - ReLU - Linear(h1, h2) - ReLU - Linear(h2, act) - tanh (model.py's
+// Actor.linear1..3). Output in [-1, 1]; the trainer decides whether to scale it to the env bounds.
 struct ActorImpl : NetworkImpl {
   explicit ActorImpl(const NetworkSpec& spec);
   torch::Tensor forward(const torch::Tensor& state) { return NetworkImpl::forward(state); }
-  // The report's names: model.py's Actor.linear1..3.
-  torch::nn::Linear& linear1 = linear.at(0);
-  torch::nn::Linear& linear2 = linear.at(1);
-  torch::nn::Linear& linear3 = linear.at(2);
 };
 TORCH_MODULE(Actor);
 
@@ -95,9 +83,6 @@ struct CriticImpl : NetworkImpl {
   torch::Tensor forward(const torch::Tensor& state, const torch::Tensor& action) {
     return NetworkImpl::forward(state, action);
   }
-  torch::nn::Linear& linear1 = linear.at(0);
-  torch::nn::Linear& linear2 = linear.at(1);
-  torch::nn::Linear& linear3 = linear.at(2);
 };
 TORCH_MODULE(Critic);
 
