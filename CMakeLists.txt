@@ -125,7 +125,11 @@ add_library(ddpg_core SHARED
   src/train/replay_buffer.cpp
   src/train/exploration.cpp
   src/train/action_map.cpp
+  src/train/agents.cpp
+  src/train/run.cpp
+  src/train/run_checkpoint.cpp
   src/train/trainer.cpp
+  src/train/group.cpp
   src/train/train_messages.cpp
   src/train/run_directory.cpp
   src/train/bench.cpp

@@ -13,6 +13,7 @@
 #include "ddpg/train/run_directory.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/base/seeding.h"
+#include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
 #include "agents.h"
 #include "test_util.h"

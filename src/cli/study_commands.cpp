@@ -13,6 +13,7 @@
 #include "ddpg/base/errors.h"
 #include "ddpg/base/process.h"
 #include "ddpg/study/study.h"
+#include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
 
 namespace ddpg::cli {

@@ -13,6 +13,7 @@
 #include "ddpg/base/group_file.h"
 #include "ddpg/base/run_files.h"
 #include "ddpg/study/study.h"
+#include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
 
 namespace ddpg::cli {

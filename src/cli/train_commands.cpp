@@ -25,6 +25,7 @@
 #include "ddpg/base/errors.h"
 #include "ddpg/base/group_file.h"
 #include "ddpg/base/run_files.h"
+#include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
 #ifdef DDPG_HAVE_RENDER
 #include "ddpg/policy/render.h"

@@ -18,6 +18,7 @@
 #include "ddpg/train/replay_buffer.h"
 #include "ddpg/envs/registry.h"
 #include "ddpg/base/run_files.h"
+#include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
 
 namespace ddpg {

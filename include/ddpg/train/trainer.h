@@ -9,17 +9,13 @@
 //   summary.json  final test statistics, steps, wall time
 //   checkpoints/  everything needed to continue exactly (see checkpoint.h)
 //
-// A group of runs (many seeds) trains as one: every run steps its own env in
-// turn and one BatchedDDPG (batched_ddpg.h) updates all their agents at once.
-// Each run is still the experiment of its own seed, with its own ordinary run
-// directory, checkpoints included.
+// A group of runs (many seeds) trains as one: group.h.
 #include <atomic>
 #include <functional>
 #include <string>
 #include <vector>
 
 #include "ddpg/base/config.h"
-#include "ddpg/base/group_file.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/train/run_directory.h"
 
@@ -71,21 +67,5 @@ TrainResult train(const Config& config, const std::string& run_dir, const TrainO
 // bit the run that was never interrupted.
 TrainResult resume(const std::string& run_dir, const Config& config, const TrainOptions& options);
 Config load_run_config(const std::string& run_dir);
-
-// A group's runs (base/group_file.h): a directory with a valid checkpoint resumes
-// from it, a finished one is left alone, any other starts afresh.
-// Trains the runs as one batched group on configs[0].device. They must agree
-// in everything the update shares (group_key()). Results in the runs' order.
-std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const TrainOptions& options);
-// Refuses a batched group of `runs` runs of `config` (UsageError, one line naming both sides) when
-// what it needs exceeds what this machine has: the memory of BatchedDDPG on the group's device
-// (BatchedDDPG::device_bytes), the host memory of its `replay_transitions` replay slots in all and
-// of each run's envs and buffers, and three open files per run. Called before anything is written.
-void check_group_fits(const Config& config, std::int64_t runs, std::int64_t replay_transitions);
-// The config keys that runs of one group must share, as one text: the
-// networks, the update's hyperparameters but the per-agent ones (actor_lr,
-// critic_lr, tau: BatchedDDPG keeps them as [K] tensors), the env (its
-// shapes), the device. Noise, budgets and seeds are each run's own anyway.
-std::string group_key(const Config& config);
 
 }  // namespace ddpg

@@ -1,0 +1,71 @@
+#include "agents.h"
+
+#include "ddpg/envs/registry.h"
+
+namespace ddpg {
+namespace {
+
+// A capture given up is the observer's warning (the group's, not one run's).
+GraphOptions graph_options(const TrainObserver& observer) {
+  GraphOptions g;
+  if (observer.on_warning) g.warn = [w = observer.on_warning](const std::string& m) { w(0, m); };
+  return g;
+}
+
+}  // namespace
+
+Agents::Agents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device,
+               bool group, const TrainObserver& observer)
+    : update_(make_update(configs, obs, act, device, group, graph_options(observer))),
+      obs_(obs),
+      act_(act),
+      batch_size_(configs.front().batch_size) {
+  for (const auto& c : configs)
+    replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act, c.replay_with_replacement));
+  Config cpu = configs.front();
+  cpu.device = "cpu";
+  loading_ = blank_state(cpu, obs, act, torch::kCPU);
+  obs_rows_.assign(static_cast<std::size_t>(update_->size() * obs), 0.0f);
+  mu_rows_.assign(static_cast<std::size_t>(update_->size() * act), 0.0f);
+  updating_.assign(static_cast<std::size_t>(update_->size()), false);
+  actor_updating_.assign(static_cast<std::size_t>(update_->size()), false);
+}
+
+void Agents::act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) {
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + who[i] * obs_);
+  update_->act(obs_rows_.data(), mu_rows_.data());
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
+}
+
+void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) {
+  std::fill(updating_.begin(), updating_.end(), false);
+  std::fill(actor_updating_.begin(), actor_updating_.end(), false);
+  for (std::size_t i = 0; i < who.size(); ++i) {
+    replay(who[i]).sample_rows(batch_size_, *sampling[i], update_->minibatch(who[i]));
+    updating_[static_cast<std::size_t>(who[i])] = true;
+    actor_updating_[static_cast<std::size_t>(who[i])] = actor[i];
+  }
+  update_->update(updating_, actor_updating_);
+}
+
+CheckpointPart Agents::agent_part(int k) {
+  return {"agent", [this, k](torch::serialize::OutputArchive& a) { update_->agent(k).save_state(a); },
+          [this, k](torch::serialize::InputArchive& a) {
+            loading_->load_state(a);
+            update_->load_agent(k, *loading_);
+          }};
+}
+
+std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, const torch::Device& device, bool group,
+                                    const TrainObserver& observer) {
+  const auto env = make_env(configs.front().env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  if (group && configs.size() > 1 && observer.on_warning) {
+    const UpdateChoice choice = choose_update(configs.front(), device, /*group=*/true);
+    if (choice.path != UpdatePath::kBatched)
+      observer.on_warning(0, choice.why.substr(0, choice.why.find(';')) + "; each run trains on its own, one after another");
+  }
+  return std::make_unique<Agents>(configs, obs, act, device, group, observer);  // each agent from its own seed's stream
+}
+
+}  // namespace ddpg

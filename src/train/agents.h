@@ -1,0 +1,49 @@
+#pragma once
+// The agents of the runs one training process trains (one run, or a batched group) with their
+// replay memories: what the loop (trainer.cpp) asks of them. One Update (update.h) trains them all,
+// on the path choose_update() picks.
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <torch/types.h>
+
+#include "ddpg/agent/update.h"
+#include "ddpg/train/checkpoint.h"
+#include "ddpg/train/replay_buffer.h"
+#include "ddpg/train/trainer.h"
+
+namespace ddpg {
+
+class Agents {
+ public:
+  // `group`: BatchedDDPG where it computes the networks, else each run on its own (the observer hears why).
+  Agents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device, bool group,
+         const TrainObserver& observer);
+  // mu(s_k) into mu[k] for the runs k in `who`.
+  void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu);
+  ReplayBuffer& replay(int k) { return *replays_[static_cast<std::size_t>(k)]; }
+  // One update of each agent k in `who`, on a minibatch its sampling generator draws from its replay
+  // memory; its actor and targets too where `actor` says so (policy_frequency).
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor);
+  UpdateStats take_update_stats(int k) { return update_->take_update_stats(k); }
+  // Run k's agent as it is now: its test policy and its final files.
+  const AgentState& agent(int k) { return update_->agent(k); }
+  // Run k's agent (networks, Adam's state, sums) as a checkpoint part.
+  CheckpointPart agent_part(int k);
+
+ private:
+  std::unique_ptr<Update> update_;
+  std::int64_t obs_, act_;
+  int batch_size_;
+  std::vector<std::unique_ptr<ReplayBuffer>> replays_;
+  std::unique_ptr<AgentState> loading_;  // a checkpoint's agent, on its way in
+  std::vector<float> obs_rows_, mu_rows_;
+  std::vector<bool> updating_, actor_updating_;
+};
+
+// The agents of `configs` on `device`, with the env's shapes.
+std::unique_ptr<Agents> make_agents(const std::vector<Config>& configs, const torch::Device& device, bool group,
+                                    const TrainObserver& observer);
+
+}  // namespace ddpg

@@ -1,0 +1,137 @@
+#include "ddpg/train/group.h"
+
+#include <sys/resource.h>
+
+#include <filesystem>
+
+#include <fmt/format.h>
+
+#include "ddpg/agent/batched_ddpg.h"
+#include "ddpg/base/errors.h"
+#include "ddpg/base/run_files.h"
+#include "ddpg/envs/registry.h"
+#include "ddpg/train/build_info.h"
+#include "loop.h"
+
+namespace ddpg {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The group keys (BatchedDDPG::shared_keys) in which two configs differ, as "key (a vs b), ...".
+std::string group_differences(const Config& a, const Config& b) {
+  std::string out;
+  for (const auto& k : BatchedDDPG::shared_keys())
+    if (value_text(a, k) != value_text(b, k))
+      out += fmt::format("{}{} ({} vs {})", out.empty() ? "" : ", ", k, value_text(a, k), value_text(b, k));
+  return out;
+}
+
+}  // namespace
+
+std::string group_key(const Config& c) {
+  std::string key;
+  for (const auto& k : BatchedDDPG::shared_keys()) key += k + "=" + value_text(c, k) + "\n";
+  return key;
+}
+
+void check_group_fits(const Config& c, std::int64_t runs, std::int64_t replay_transitions) {
+  const torch::Device device = resolve_device(c.device);
+  const auto env = make_env(c.env);
+  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
+  auto gb = [](std::int64_t bytes) { return fmt::format("{:.1f} GB", static_cast<double>(bytes) / 1e9); };
+  const std::int64_t on_device = BatchedDDPG::device_bytes(c, obs, act, runs);
+  // The replay rows (s, a, r, s', terminal as float32), the pinned minibatches, and per run its
+  // envs, noise, CSV writers and bookkeeping: 64 KB, measured as a few KB and kept generous.
+  const std::int64_t row = (2 * obs + act + 2) * 4;
+  std::int64_t on_host = replay_transitions * row + runs * (c.batch_size * row + 64 * 1024);
+  if (device.is_cpu()) on_host += on_device;
+  const std::string what = fmt::format("a group of {} runs ({}, {})", runs, c.env, c.preset);
+  const std::int64_t host = host_memory_available();
+  if (host >= 0 && on_host > host)
+    throw UsageError(fmt::format("{} needs about {} of host memory{}, and this machine has {} available: train fewer "
+                                 "runs at once",
+                                 what, gb(on_host),
+                                 device.is_cpu() ? "" : fmt::format(" for its replay memory ({} transitions)", replay_transitions),
+                                 gb(host)));
+  if (!device.is_cpu()) {
+    const std::int64_t free = device_memory_free(device);
+    if (free >= 0 && on_device > free)
+      throw UsageError(fmt::format("{} needs about {} on {}, which has {} free: train fewer runs at once", what,
+                                   gb(on_device), device.str(), gb(free)));
+  }
+  // Each run keeps episodes.csv, eval.csv and its directory's lock open while the group trains.
+  rlimit files{};
+  if (::getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur != RLIM_INFINITY) {
+    const auto needed = static_cast<rlim_t>(3 * runs + 256);
+    if (needed > files.rlim_cur && needed <= files.rlim_max) {
+      files.rlim_cur = needed;  // raise the soft limit as far as needed, up to the hard one
+      ::setrlimit(RLIMIT_NOFILE, &files);
+    } else if (needed > files.rlim_cur) {
+      throw UsageError(fmt::format("{} keeps about {} files open, and this process may open {} (ulimit -n): train "
+                                   "fewer runs at once",
+                                   what, needed, files.rlim_max));
+    }
+  }
+}
+
+std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const TrainOptions& options) {
+  if (group.empty()) throw UsageError("a group needs at least one run");
+  std::int64_t replay_transitions = 0;
+  for (const auto& r : group) {
+    validate(r.config, r.dir);
+    if (group_key(r.config) != group_key(group.front().config))
+      throw UsageError(fmt::format("runs '{}' and '{}' cannot train as one group: they differ in what the update "
+                                   "shares: {}",
+                                   group.front().dir, r.dir, group_differences(group.front().config, r.config)));
+    replay_transitions += r.config.buffer_size;
+  }
+  check_group_fits(group.front().config, static_cast<std::int64_t>(group.size()), replay_transitions);
+  configure_runtime(group.front().config.threads);
+  const torch::Device device = resolve_device(group.front().config.device);
+  std::vector<Config> configs;
+  for (const auto& r : group) configs.push_back(r.config);
+  // Each run's directory: locked for the whole group, then started, resumed or left as finished.
+  std::vector<std::unique_ptr<DirectoryLock>> locks;
+  std::vector<std::unique_ptr<Run>> runs;
+  std::vector<std::string> latest(group.size());
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    const auto& r = group[k];
+    std::error_code ec;
+    const bool exists = fs::exists(fs::path(r.dir) / "config.toml", ec);
+    if (exists) {
+      const CheckpointSearch found = find_latest_checkpoint((fs::path(r.dir) / "checkpoints").string());
+      warn_skipped(options.observer, static_cast<int>(k), found);
+      if (found.latest) latest[k] = *found.latest;
+    }
+    if (latest[k].empty()) {  // never started, or stopped before its first checkpoint
+      if (fs::exists(r.dir, ec)) remove_tree(r.dir);
+      create_run_directory(r.dir);
+    } else {
+      refuse_changes(load_run_config(r.dir), r.config, "'" + r.dir + "'");
+    }
+    locks.push_back(std::make_unique<DirectoryLock>(r.dir, "run directory"));
+    runs.push_back(std::make_unique<Run>(static_cast<int>(k), r.config,
+                                         latest[k].empty() ? RunDirectory::create(r.dir, r.config)
+                                                           : RunDirectory::reopen(r.dir)));
+  }
+  auto agents = make_agents(configs, device, /*group=*/true, options.observer);
+  std::vector<bool> done(group.size(), false);
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    if (latest[k].empty()) continue;
+    runs[k]->load_checkpoint(latest[k], *agents, device);
+    if (options.observer.on_resume) options.observer.on_resume(static_cast<int>(k), latest[k]);
+    std::error_code ec;
+    done[k] = runs[k]->complete() && fs::exists(fs::path(group[k].dir) / "summary.json", ec);
+    if (!done[k]) runs[k]->write_config();
+  }
+  auto results = run_group(runs, *agents, device.str(), done, options);
+  for (std::size_t k = 0; k < group.size(); ++k)
+    if (done[k]) {
+      results[k].run_dir = group[k].dir;
+      results[k].already_complete = true;
+    }
+  return results;
+}
+
+}  // namespace ddpg

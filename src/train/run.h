@@ -1,0 +1,124 @@
+#pragma once
+// One run of the loop (trainer.cpp): everything of a run but its agent (agents.h): its env and
+// test env, action handling, noise, generators, files, and where it stands (Progress), which its
+// checkpoints carry (run_checkpoint.cpp).
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "agents.h"
+#include "ddpg/base/config.h"
+#include "ddpg/envs/env.h"
+#include "ddpg/policy/policy.h"
+#include "ddpg/train/action_map.h"
+#include "ddpg/train/exploration.h"
+#include "ddpg/train/run_directory.h"
+#include "ddpg/train/trainer.h"
+
+namespace ddpg {
+
+using Clock = std::chrono::steady_clock;
+
+// Where a run stands between two env steps: its own part of a checkpoint.
+struct Progress {
+  int episode = 0;  // episodes begun; [0, warmup_episodes) are the warm-up
+  bool in_episode = false;
+  bool env_seeded = false;  // the first reset seeds the training env; later ones continue its stream
+  std::int64_t total_steps = 0, warmup_steps = 0;
+  double episode_return = 0;
+  int episode_length = 0;
+  double eps = 0;
+  double wall_seconds = 0;  // over all sessions, at the checkpoint
+  std::vector<double> final_returns;
+  std::vector<float> observation;
+  std::string config_toml;  // the run's config: a resume may change only some keys
+  // keep_best: the best test mean so far and the training episode after which it came (-1: none yet).
+  double best_test_mean = 0;
+  int best_after_episode = -1;
+  std::int64_t best_total_steps = 0;
+};
+
+// A resumed run may change only the keys resume_may_change() allows: a UsageError naming the first other.
+void refuse_changes(const Config& original, const Config& now, const std::string& what);
+
+class Run {
+ public:
+  Run(int index, const Config& config, RunDirectory files);
+
+  const Config& config() const { return config_; }
+  const Env& env() const { return *env_; }
+  // The budget: total_timesteps env steps (ending mid-episode, as CleanRL's loop), else episodes.
+  bool budget_spent() const;
+  bool complete() const { return budget_spent() && (config_.total_timesteps > 0 || !p_.in_episode); }
+  // Random actions: whole warm-up episodes (the report's), or the first warmup_steps steps (CleanRL's learning_starts).
+  bool warming_up() const { return p_.episode < config_.warmup_episodes || p_.total_steps < config_.warmup_steps; }
+  int training_episode() const { return p_.episode - config_.warmup_episodes; }
+  const float* observation() const { return p_.observation.data(); }
+  float* mu() { return mu_.data(); }
+  Rng& sampling_rng() { return sampling_rng_; }
+  std::int64_t total_steps() const { return p_.total_steps; }
+  void write_config() { files_.write_config(config_); }
+  void start_session();
+
+  // Algorithm 1's steps for this run, in the loop's order: the episode's start, a_t executed and
+  // stored, whether the agent updates now, and after the update the step's end.
+  void begin_episode_if_needed();
+  StepResult step(ReplayBuffer& replay);
+  bool updates_now(const ReplayBuffer& replay) const;
+  bool actor_updates_now() const { return (p_.total_steps - 1) % config_.policy_frequency == 0; }
+  void after_step(const StepResult& r, Agents& agents);
+
+  // An episode's end may call for a test and a checkpoint: the loop runs the due tests of its runs
+  // side by side (test_due, export_test_policy, run_test), then end_pending() does the rest in order.
+  bool test_due() const { return ending_ && ending_->test; }
+  void export_test_policy(Agents& agents);
+  void run_test(const TrainObserver& observer);
+  void end_pending(Agents& agents, const TrainObserver& observer);
+
+  // Checkpoints (run_checkpoint.cpp).
+  void save_checkpoint(Agents& agents);
+  void load_checkpoint(const std::string& file, Agents& agents, const torch::Device& device);
+
+  // The result of a run stopped by a signal (after its checkpoint), or of a finished one, whose final
+  // files finish() writes.
+  TrainResult stopped_result(int signal) const;
+  TrainResult finish(Agents& agents, const std::string& device);
+
+ private:
+  void end_episode(Agents& agents);
+  void end_of_steps();
+  int final_test_episodes() const;
+  void keep_if_best(int after_episode, Agents& agents);
+  std::vector<CheckpointPart> checkpoint_parts(Agents& agents);
+  void check_finite(double value, const char* what) const;
+  double wall_seconds() const;
+
+  int index_;
+  Config config_;
+  RunDirectory files_;
+  std::unique_ptr<Env> env_, test_env_;
+  ActionMap actions_;
+  std::unique_ptr<ExplorationNoise> noise_;
+  EpsilonSchedule eps_schedule_;
+  Rng warmup_rng_, noise_rng_, sampling_rng_;
+  Progress p_;
+  double wall_before_ = 0;  // wall seconds of earlier sessions of this run
+  Clock::time_point t0_ = Clock::now(), session_start_ = Clock::now();
+  std::int64_t steps_at_start_ = 0;
+  std::string last_checkpoint_, loading_from_;
+  // An episode's end (none: the step budget ran out mid-episode) and what follows it.
+  struct Ending {
+    std::optional<EpisodeRecord> record;
+    int after_episode;
+    bool test, checkpoint;
+  };
+  std::optional<Ending> ending_;
+  std::optional<Policy> test_policy_;
+  std::vector<float> s2_, mu_, a_;
+  std::vector<double> env_a_, n_;
+};
+
+}  // namespace ddpg

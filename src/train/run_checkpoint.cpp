@@ -1,0 +1,77 @@
+// A run's checkpoints: every part of its state (checkpoint.h), its progress as JSON.
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "ddpg/base/errors.h"
+#include "run.h"
+
+namespace ddpg {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Progress, episode, in_episode, env_seeded, total_steps, warmup_steps,
+                                                episode_return, episode_length, eps, wall_seconds, final_returns,
+                                                observation, config_toml, best_test_mean, best_after_episode,
+                                                best_total_steps)
+
+void refuse_changes(const Config& original, const Config& now, const std::string& what) {
+  for (const auto& key : differing_keys(original, now)) {
+    if (resume_may_change(key)) continue;
+    throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
+                                 "checkpoint_every, keep_checkpoints, device, threads, engine and cuda_graphs may "
+                                 "change",
+                                 what, key, value_text(original, key)));
+  }
+}
+
+void Run::save_checkpoint(Agents& agents) {
+  last_checkpoint_ = write_checkpoint((std::filesystem::path(files_.dir()) / "checkpoints").string(), p_.total_steps,
+                                      checkpoint_parts(agents), config_.keep_checkpoints);
+}
+
+void Run::load_checkpoint(const std::string& file, Agents& agents, const torch::Device& device) {
+  loading_from_ = file;
+  read_checkpoint(file, checkpoint_parts(agents), device);
+  last_checkpoint_ = file;
+}
+
+std::vector<CheckpointPart> Run::checkpoint_parts(Agents& agents) {
+  ReplayBuffer& replay = agents.replay(index_);
+  return {
+      {"progress",
+       [this](torch::serialize::OutputArchive& a) {
+         Progress p = p_;
+         p.wall_seconds = wall_seconds();
+         p.config_toml = to_toml(config_);
+         a.write("json", c10::IValue(nlohmann::json(p).dump()));
+       },
+       [this](torch::serialize::InputArchive& a) {
+         c10::IValue json;
+         a.read("json", json);
+         Progress p = nlohmann::json::parse(json.toStringRef()).get<Progress>();
+         // The checkpoint's own config, not only config.toml (which a person may have edited).
+         Config saved;
+         apply_toml(saved, p.config_toml, "the checkpoint");
+         refuse_changes(saved, config_, "from '" + loading_from_ + "'");
+         if (p.observation.size() != env_->observation_size())
+           throw Error("the checkpoint's observation has the wrong size");
+         p_ = std::move(p);
+         wall_before_ = p_.wall_seconds;
+         t0_ = Clock::now();
+       }},
+      agents.agent_part(index_),
+      {"replay", [&replay](torch::serialize::OutputArchive& a) { replay.save(a); },
+       [&replay](torch::serialize::InputArchive& a) { replay.load(a); }},
+      {"noise", [this](torch::serialize::OutputArchive& a) { noise_->save(a); },
+       [this](torch::serialize::InputArchive& a) { noise_->load(a); }},
+      env_part("train_env", *env_),
+      rng_part("warmup_rng", warmup_rng_),
+      rng_part("noise_rng", noise_rng_),
+      rng_part("sampling_rng", sampling_rng_),
+      torch_rng_part(),
+      files_.checkpoint_part(),
+  };
+}
+
+}  // namespace ddpg
