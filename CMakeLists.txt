@@ -134,6 +134,7 @@ add_library(ddpg_core SHARED
   src/train/run_directory.cpp
   src/train/bench.cpp
   src/train/checkpoint.cpp
+  src/train/probe.cpp
   src/policy/rollout.cpp
   src/policy/policy.cpp)
 add_library(ddpg::ddpg ALIAS ddpg_core)

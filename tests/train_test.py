@@ -57,6 +57,25 @@ class Train(unittest.TestCase):
         self.assertIn("seed = 7\n", config)
         self.assertIn("episodes = 2\n", config)
 
+    def test_diagnostics_do_not_change_the_training(self):
+        # final_test_episodes: the last evaluation's own count; critic_probe: the critic on the first 300
+        # transitions after each episode. Neither touches the training: the same episodes.csv.
+        run = harness.tmp("run_probe")
+        harness.ddpg("train", *SHORT, "--seed", "7", "--set", "final_test_episodes=5", "--set", "critic_probe=300",
+                     "--out", run, check=True)
+        self.assertEqual(without_wall(os.path.join(run, "episodes.csv")),
+                         without_wall(os.path.join(self.run_a, "episodes.csv")))
+        evals = read_csv(os.path.join(run, "eval.csv"))
+        self.assertEqual([len([r for r in evals if r["after_episode"] == e]) for e in ("0", "1")], [3, 5])
+        probe = read_csv(os.path.join(run, "probe.csv"))
+        self.assertEqual([r["episode"] for r in probe], ["0", "1"])
+        for r in probe:
+            self.assertGreater(float(r["td_mse"]), 0)
+            self.assertLess(float(r["q_mean"]), 0)  # Pendulum pays only costs
+        self.assertFalse(os.path.exists(os.path.join(self.run_a, "probe.csv")))
+        summary = json.load(open(os.path.join(run, "summary.json")))
+        self.assertEqual(len(summary["final_test_returns"]), 5)
+
     def test_the_start_line_states_the_budget_and_the_warm_up(self):
         cases = [([], "2 episodes (+2 random warm-up episodes)"),
                  (["--set", "total_timesteps=300", "--set", "warmup_episodes=1"], "300 env steps (the first episode random)"),

@@ -48,6 +48,7 @@ const std::vector<Field>& fields() {
       {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
       {"keep_checkpoints", &Config::keep_checkpoints, "how many recent checkpoints to keep", "ours"},
       {"keep_best", &Config::keep_best, "also keep the policy of the best test mean: agent_best.pt, actor_best.pt", "ours"},
+      {"critic_probe", &Config::critic_probe, "> 0: after every training episode, the critic's TD error and Q on the run's first N transitions (its warm-up, which the replay memory overwrites first): probe.csv", "ours"},
       {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_action_layer", &Config::critic_action_layer, "layer where the action enters the critic (1: its input; up to its output layer)", "report: 1; paper: 2"},
@@ -339,6 +340,7 @@ void validate(const Config& c, const std::string& source) {
   if (c.test_episodes < 0) fail("test_episodes", "must be >= 0");
   if (c.test_every < 0) fail("test_every", "must be >= 0");
   if (c.final_test_episodes < 0) fail("final_test_episodes", "must be >= 0 (0: test_episodes)");
+  if (c.critic_probe < 0) fail("critic_probe", "must be >= 0 (0: no probe)");
   if (c.checkpoint_every < 0) fail("checkpoint_every", "must be >= 0");
   if (c.keep_checkpoints < 1) fail("keep_checkpoints", "must be >= 1");
   for (auto [key, hidden] : {std::pair{"actor_hidden", &c.actor_hidden}, std::pair{"critic_hidden", &c.critic_hidden}})

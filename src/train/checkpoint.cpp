@@ -91,7 +91,11 @@ void read_checkpoint(const std::string& file, const std::vector<CheckpointPart>&
   for (const auto& part : parts) {
     try {
       torch::serialize::InputArchive sub;
-      archive.read(part.name, sub);
+      if (part.optional) {
+        if (!archive.try_read(part.name, sub)) continue;
+      } else {
+        archive.read(part.name, sub);
+      }
       part.load(sub);
     } catch (const UsageError&) {
       throw;  // a refused change of config: the user's to act on, as it is

@@ -10,6 +10,7 @@
 #include "ddpg/envs/registry.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/train/build_info.h"
+#include "ddpg/train/probe.h"
 
 namespace ddpg {
 namespace {
@@ -82,6 +83,7 @@ StepResult Run::step(ReplayBuffer& replay) {
   for (float x : s2_) check_finite(x, "an observation");
   // Store (s_t, a_t, r_t, s_{t+1}) in R
   replay.add(p_.observation.data(), a_.data(), r.reward, s2_.data(), r.terminated);
+  keep_for_probe(r);
   ++p_.total_steps;
   return r;
 }
@@ -158,6 +160,7 @@ void Run::end_episode(Agents& agents) {
     check_finite(record.stats.actor_loss, "the actor loss");
   }
   files_.record_episode(record);
+  if (!probe_.empty()) files_.record_probe(k, p_.total_steps, probe_critic(agents.agent(index_), probe_));
   const bool last = budget_spent();
   const bool test = last ? final_test_episodes() > 0
                          : config_.test_episodes > 0 && config_.test_every > 0 && (k + 1) % config_.test_every == 0;
@@ -225,6 +228,17 @@ void Run::check_finite(double value, const char* what) const {
                           p_.total_steps + 1,
                           last_checkpoint_.empty() ? "no checkpoint was written yet"
                                                    : "the last good checkpoint is " + last_checkpoint_));
+}
+
+// critic_probe: the first transitions stored, kept as they were stored, as minibatch rows.
+void Run::keep_for_probe(const StepResult& r) {
+  const auto width = static_cast<std::size_t>(minibatch_row_size(env_->observation_size(), env_->action_size()));
+  if (probe_.size() >= static_cast<std::size_t>(config_.critic_probe) * width) return;
+  probe_.insert(probe_.end(), p_.observation.begin(), p_.observation.end());
+  probe_.insert(probe_.end(), a_.begin(), a_.end());
+  probe_.push_back(static_cast<float>(r.reward));
+  probe_.insert(probe_.end(), s2_.begin(), s2_.end());
+  probe_.push_back(r.terminated ? 1.0f : 0.0f);
 }
 
 // The step budget ran out mid-episode: the final test and checkpoint; the episode stays unrecorded.

@@ -89,10 +89,12 @@ class Run {
 
  private:
   void end_episode(Agents& agents);
+  void keep_for_probe(const StepResult& r);
   void end_of_steps();
   int final_test_episodes() const;
   void keep_if_best(int after_episode, Agents& agents);
   std::vector<CheckpointPart> checkpoint_parts(Agents& agents);
+  CheckpointPart probe_part();
   void check_finite(double value, const char* what) const;
   double wall_seconds() const;
 
@@ -119,6 +121,7 @@ class Run {
   std::optional<Policy> test_policy_;
   std::vector<float> s2_, mu_, a_;
   std::vector<double> env_a_, n_;
+  std::vector<float> probe_;  // critic_probe: the run's first transitions, as minibatch rows
 };
 
 }  // namespace ddpg

@@ -71,7 +71,24 @@ std::vector<CheckpointPart> Run::checkpoint_parts(Agents& agents) {
       rng_part("sampling_rng", sampling_rng_),
       torch_rng_part(),
       files_.checkpoint_part(),
+      probe_part(),
   };
+}
+
+// critic_probe's transitions; checkpoints from before it lack the part (an empty probe).
+CheckpointPart Run::probe_part() {
+  CheckpointPart part{"probe",
+                      [this](torch::serialize::OutputArchive& a) {
+                        a.write("rows", torch::tensor(probe_, torch::kFloat32), /*is_buffer=*/true);
+                      },
+                      [this](torch::serialize::InputArchive& a) {
+                        torch::Tensor rows;
+                        a.read("rows", rows, /*is_buffer=*/true);
+                        const auto t = rows.to(torch::kCPU).contiguous();
+                        probe_.assign(t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
+                      }};
+  part.optional = true;
+  return part;
 }
 
 }  // namespace ddpg

@@ -9,6 +9,7 @@
 #include "ddpg/base/errors.h"
 #include "ddpg/agent/agent_state.h"
 #include "ddpg/policy/policy.h"
+#include "ddpg/train/probe.h"
 
 namespace ddpg {
 
@@ -18,6 +19,7 @@ const std::vector<std::string> kEpisodeColumns = {"episode", "total_steps", "ret
                                                   "critic_loss", "actor_loss", "mean_q", "updates", "wall_s"};
 const std::vector<std::string> kEvalColumns = {"after_episode", "total_steps", "test_episode",
                                                "return", "length", "terminated"};
+const std::vector<std::string> kProbeColumns = {"episode", "total_steps", "td_mse", "q_mean", "q_policy"};
 
 }  // namespace
 
@@ -26,6 +28,7 @@ RunDirectory RunDirectory::create(const std::string& dir, const Config& config) 
   d.write_config(config);
   d.episodes_ = CsvWriter(d.path("episodes.csv"), kEpisodeColumns);
   d.evals_ = CsvWriter(d.path("eval.csv"), kEvalColumns);
+  if (config.critic_probe > 0) d.probes_ = CsvWriter(d.path("probe.csv"), kProbeColumns);
   return d;
 }
 
@@ -50,11 +53,17 @@ void RunDirectory::record_test_episode(int after_episode, std::int64_t total_ste
               format_number(r.total_reward), std::to_string(r.length), r.reached_terminal ? "1" : "0"});
 }
 
+void RunDirectory::record_probe(int episode, std::int64_t total_steps, const ProbeStats& p) {
+  probes_.row({std::to_string(episode), std::to_string(total_steps), format_number(p.td_mse), format_number(p.q_mean),
+               format_number(p.q_policy)});
+}
+
 CheckpointPart RunDirectory::checkpoint_part() {
   return {"run_files",
           [this](torch::serialize::OutputArchive& a) {
             a.write("episodes_csv_bytes", c10::IValue(episodes_.offset()));
             a.write("eval_csv_bytes", c10::IValue(evals_.offset()));
+            if (probes_.is_open()) a.write("probe_csv_bytes", c10::IValue(probes_.offset()));
           },
           [this](torch::serialize::InputArchive& a) {
             c10::IValue episodes, evals;
@@ -62,6 +71,8 @@ CheckpointPart RunDirectory::checkpoint_part() {
             a.read("eval_csv_bytes", evals);
             episodes_ = CsvWriter::reopen(path("episodes.csv"), episodes.toInt());
             evals_ = CsvWriter::reopen(path("eval.csv"), evals.toInt());
+            c10::IValue probes;  // runs with a critic probe
+            if (a.try_read("probe_csv_bytes", probes)) probes_ = CsvWriter::reopen(path("probe.csv"), probes.toInt());
           }};
 }
 

@@ -33,6 +33,7 @@ struct Config {
   int checkpoint_every = 10;  // episodes; 0 = only at the end
   int keep_checkpoints = 2;
   bool keep_best = false;  // also keep the policy with the best noise-free test mean (agent_best.pt, actor_best.pt)
+  int critic_probe = 0;    // > 0: the critic on the run's first N transitions after each training episode (probe.csv)
 
   // Networks
   std::vector<std::int64_t> actor_hidden = {256, 64};

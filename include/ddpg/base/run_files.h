@@ -48,6 +48,7 @@ class CsvWriter {
   void row(const std::vector<std::string>& cells);
   const std::string& path() const { return path_; }
   std::int64_t offset() const { return offset_; }  // bytes of whole rows so far
+  bool is_open() const { return fd_ >= 0; }
 
  private:
   std::string path_;

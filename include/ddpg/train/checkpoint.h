@@ -20,6 +20,7 @@ struct CheckpointPart {
   std::string name;
   std::function<void(torch::serialize::OutputArchive&)> save;
   std::function<void(torch::serialize::InputArchive&)> load;
+  bool optional = false;  // a part newer than some checkpoints: where absent, it is not loaded
 };
 
 // Parts for what knows nothing of LibTorch: a generator, an env (its state,

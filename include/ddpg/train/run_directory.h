@@ -17,6 +17,7 @@ namespace ddpg {
 
 class ActionMap;
 class AgentState;
+struct ProbeStats;
 struct PolicyMetadata;
 
 // One training episode: a row of episodes.csv.
@@ -41,6 +42,8 @@ class RunDirectory {
 
   void record_episode(const EpisodeRecord& r);
   void record_test_episode(int after_episode, std::int64_t total_steps, int test_episode, const EpisodeResult& r);
+  // probe.csv (critic_probe > 0): the critic on the probe transitions after a training episode (probe.h).
+  void record_probe(int episode, std::int64_t total_steps, const ProbeStats& stats);
   // The CSVs' lengths; loading it cuts them back to the checkpoint's rows.
   CheckpointPart checkpoint_part();
   // agent.pt, actor.pt (TorchScript, policy.h) and summary.json.
@@ -54,7 +57,7 @@ class RunDirectory {
  private:
   explicit RunDirectory(std::string dir) : dir_(std::move(dir)) {}
   std::string dir_;
-  CsvWriter episodes_, evals_;
+  CsvWriter episodes_, evals_, probes_;
 };
 
 }  // namespace ddpg
