@@ -105,7 +105,8 @@ add_library(ddpg_study SHARED
   src/study/study_plan.cpp
   src/study/study_runner.cpp
   src/study/study_slurm.cpp
-  src/study/study_report.cpp)
+  src/study/study_report.cpp
+  src/study/study_render.cpp)
 add_library(ddpg::study ALIAS ddpg_study)
 target_link_libraries(ddpg_study PUBLIC ddpg_base PRIVATE ddpg_dep_fmt ddpg_dep_toml ddpg_dep_json)
 target_compile_options(ddpg_study PRIVATE -Wall -Wextra)

@@ -29,6 +29,7 @@ add_executable(ddpg_tests
   reference_update_test.cpp
   policy_test.cpp
   statistics_test.cpp
+  study_report_test.cpp
   cpu_engine_test.cpp
   update_math_test.cpp
   batched_ddpg_test.cpp

@@ -1,0 +1,94 @@
+#pragma once
+// `ddpg study report`, in four steps: collect (each finished run's records, read once), statistics
+// (pure functions of the records, tests/study_report_test.cpp), render (the tables, the JSON, the
+// Markdown) and write (write_study_report, study.h). Seed-level statistics after
+// ../shared/docs/reference-setup.md sec. 4.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ddpg/base/statistics.h"
+#include "ddpg/study/study.h"
+
+namespace ddpg::report {
+
+// Percentile bootstrap settings for every interval in the report.
+inline constexpr int kResamples = 10000;
+inline constexpr std::uint64_t kBootstrapSeed = 2015;
+
+// ---- collect --------------------------------------------------------------------------------
+
+// What one run's records say (summary.json, eval.csv, episodes.csv); finished: it has summary.json.
+struct RunRecord {
+  const StudyRun* run = nullptr;
+  bool finished = false;
+  double final_return = 0;              // mean of the final noise-free test episodes
+  std::vector<TestPoint> test_points;   // eval.csv: one point per evaluation
+  std::vector<double> training_returns;  // episodes.csv: each training episode's return
+  long long total_steps = 0;
+  double wall_seconds = 0, steps_per_second = 0;
+  std::string blas;    // summary.json's BLAS and kernel; empty where not recorded
+  std::string device;  // summary.json's: on "cuda..." the BLAS served only the host side
+};
+
+// An arm's runs, in the study's seed order.
+struct ArmRecords {
+  const StudyArm* arm = nullptr;
+  std::vector<RunRecord> runs;
+  std::vector<double> finals() const;  // the finished runs' final returns
+};
+
+// Every arm's records from the study directory `out`.
+std::vector<ArmRecords> collect(const Study& study, const std::filesystem::path& out);
+
+// ---- statistics -----------------------------------------------------------------------------
+
+// An arm's final returns over its seeds, and (with a success threshold) when its runs first reached it.
+struct ArmStats {
+  std::size_t runs = 0, finished = 0;
+  Summary summary;
+  double iqm = 0, median = 0;
+  Interval mean_ci, iqm_ci;  // percentile bootstrap over seeds
+  int successes = 0;         // final return at or above the threshold
+  Interval success_ci;       // Wilson
+  double to_threshold_median = kNever, to_threshold_q25 = kNever, to_threshold_q75 = kNever;
+  long never = 0;            // runs whose test mean never reached the threshold
+};
+ArmStats arm_stats(const ArmRecords& arm);
+
+// The training episodes until a run's test mean first reached `threshold` (kNever: never).
+double first_success_episode(const std::vector<TestPoint>& points, double threshold);
+
+// Slumps (statistics.h's find_slumps), over an arm's finished runs that reached the rule's level.
+struct SlumpStats {
+  SlumpRule rule;
+  std::size_t finished = 0;
+  int reached = 0, slumping = 0, ending = 0, slumps = 0;
+  std::vector<double> recoveries;  // training episodes from each recovered slump's first point to recovery
+  Interval slumping_ci, ending_ci;  // Wilson, of the runs that reached the level
+};
+SlumpStats slump_stats(const ArmRecords& arm, const SlumpRule& rule);
+
+// The goal in training: the runs that ever reached it (a training return above `goal_return`), and when.
+struct GoalStats {
+  double goal_return = 0;
+  int finished = 0, reached = 0;
+  Interval reached_ci;
+  std::vector<double> first;  // per finished run: the first training episode (from 1) at the goal, or kNever
+  double share = 0;           // of all training episodes, those at the goal
+};
+GoalStats goal_stats(const ArmRecords& arm, double goal_return);
+
+// Two arms on one env that differ in one config key (the episode budget aside: the report trained
+// MountainCar Gauss for 100 episodes), their final returns compared.
+struct Comparison {
+  std::size_t a = 0, b = 0;  // arm indices
+  std::string key;           // the key they differ in
+  double p = 0.5;            // P(a random run of a beats a random run of b), ties half
+  Interval ci;               // bootstrap, seeds resampled within each arm
+};
+std::vector<Comparison> compare_arms(const Study& study, const std::vector<ArmRecords>& records);
+
+}  // namespace ddpg::report
