@@ -78,55 +78,52 @@ void read_env_table(const toml::table& t, const std::string& name, const std::st
   }
 }
 
-}  // namespace
+// ---- parse: the study file's TOML, its top-level keys read and checked ---------------------
 
-Study parse_study(const std::string& text, const std::string& source) {
-  toml::table t;
+// The study file as read: what expanding it into arms needs.
+struct StudyFile {
+  std::string name;
+  std::vector<std::uint64_t> seeds;
+  toml::table common;  // [set]
+  const toml::array* grids = nullptr;
+  const toml::array* sweeps = nullptr;
+  std::map<std::string, double> thresholds;  // env -> final test return counted as solved
+  std::map<std::string, SlumpRule> slump_rules;
+  std::map<std::string, double> goals;
+};
+
+toml::table parse_toml(const std::string& text, const std::string& source) {
   try {
-    t = toml::parse(text, source);
+    return toml::parse(text, source);
   } catch (const toml::parse_error& e) {
     throw UsageError(fmt::format("{} line {}: {}", source, e.source().begin.line, e.description()));
   }
-  for (const auto& [key, node] : t) {
-    const std::string k(key.str());
-    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
-        k != "slump" && k != "goal")
-      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
-                                   "[success_threshold], [slump] and [goal])",
-                                   source, k));
-  }
-  Study study;
-  study.text = text;
-  study.name = t["name"].value_or(std::string("study"));
-  if (study.name.empty() || study.name.find('/') != std::string::npos)
-    throw UsageError(source + ": key 'name' must be a non-empty name without '/'");
+}
 
+std::vector<std::uint64_t> read_seeds(const toml::table& t, const std::string& source) {
   const toml::array* seeds = t["seeds"].as_array();
   if (!seeds || seeds->empty()) throw UsageError(source + ": key 'seeds' must be a non-empty list of integers");
+  std::vector<std::uint64_t> out;
   std::set<std::uint64_t> seen;
   for (const auto& s : *seeds) {
     const auto v = s.value<std::int64_t>();
     if (!s.is_integer() || !v || *v < 0) throw UsageError(source + ": key 'seeds' must list non-negative integers");
     if (!seen.insert(static_cast<std::uint64_t>(*v)).second)
       throw UsageError(fmt::format("{}: key 'seeds' lists {} twice", source, *v));
-    study.seeds.push_back(static_cast<std::uint64_t>(*v));
+    out.push_back(static_cast<std::uint64_t>(*v));
   }
+  return out;
+}
 
-  toml::table common;
-  if (t.contains("set")) {
-    if (!t["set"].is_table()) throw UsageError(source + ": 'set' must be a table of config keys");
-    common = *t["set"].as_table();
-    if (common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
-  }
-  std::map<std::string, double> thresholds;  // env -> final test return counted as solved
+// The per-env tables: [success_threshold], [slump] and [goal], over their defaults.
+void read_env_tables(const toml::table& t, const std::string& source, StudyFile& f) {
   const auto number = [](const toml::node& n) { return n.is_number() ? n.value<double>() : std::nullopt; };
-  read_env_table(t, "success_threshold", "a number", source, thresholds, number);
+  read_env_table(t, "success_threshold", "a number", source, f.thresholds, number);
   // Slumps: a test mean below level - drop after once reaching level (REPRODUCTION.md, "Slumps").
   // Pendulum: a swing-up policy scores about -150 to -260 here, a slumped one below -400. MountainCar:
   // 90 is reaching the goal in every test episode, below 0 is reaching it in none.
-  std::map<std::string, SlumpRule> slump_rules = {{"Pendulum-v1", {-300, 100}},
-                                                  {"MountainCarContinuous-v0", {90, 90}}};
-  read_env_table(t, "slump", "{ level = L, drop = D } with drop > 0", source, slump_rules,
+  f.slump_rules = {{"Pendulum-v1", {-300, 100}}, {"MountainCarContinuous-v0", {90, 90}}};
+  read_env_table(t, "slump", "{ level = L, drop = D } with drop > 0", source, f.slump_rules,
                  [](const toml::node& n) -> std::optional<SlumpRule> {
                    const toml::table* rule = n.as_table();
                    const auto level = rule ? (*rule)["level"].value<double>() : std::nullopt;
@@ -136,141 +133,183 @@ Study parse_study(const std::string& text, const std::string& source) {
                  });
   // The goal: a training episode whose return is above this reached it. MountainCar pays -0.1 a^2 a step
   // (|a| <= 1, 999 steps) and +100 at the goal: an episode without it returns <= 0, one with it > 0.
-  std::map<std::string, double> goals = {{"MountainCarContinuous-v0", 0.0}};
-  read_env_table(t, "goal", "a number", source, goals, number);
-  const toml::array* grids = t["grid"].as_array();
-  const toml::array* sweeps = t["sweep"].as_array();
-  if (grids && !grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
-  if (sweeps && !sweeps->is_array_of_tables()) throw UsageError(source + ": 'sweep' must be [[sweep]] tables");
-  if ((!grids || grids->empty()) && (!sweeps || sweeps->empty()))
+  f.goals = {{"MountainCarContinuous-v0", 0.0}};
+  read_env_table(t, "goal", "a number", source, f.goals, number);
+}
+
+StudyFile read_study_file(const toml::table& t, const std::string& source) {
+  for (const auto& [key, node] : t) {
+    const std::string k(key.str());
+    if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
+        k != "slump" && k != "goal")
+      throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
+                                   "[success_threshold], [slump] and [goal])",
+                                   source, k));
+  }
+  StudyFile f;
+  f.name = t["name"].value_or(std::string("study"));
+  if (f.name.empty() || f.name.find('/') != std::string::npos)
+    throw UsageError(source + ": key 'name' must be a non-empty name without '/'");
+  f.seeds = read_seeds(t, source);
+  if (t.contains("set")) {
+    if (!t["set"].is_table()) throw UsageError(source + ": 'set' must be a table of config keys");
+    f.common = *t["set"].as_table();
+    if (f.common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
+  }
+  read_env_tables(t, source, f);
+  f.grids = t["grid"].as_array();
+  f.sweeps = t["sweep"].as_array();
+  if (f.grids && !f.grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
+  if (f.sweeps && !f.sweeps->is_array_of_tables()) throw UsageError(source + ": 'sweep' must be [[sweep]] tables");
+  if ((!f.grids || f.grids->empty()) && (!f.sweeps || f.sweeps->empty()))
     throw UsageError(source + ": a study needs at least one [[grid]] or [[sweep]] table");
+  return f;
+}
 
-  // One arm: [set] with `keys` on top. Names are [<preset>_]<env>_<noise><suffix>; a name seen before is refused,
-  // except that a sweep's point that is its own base is that base arm (`same_as_base`).
-  std::set<std::string> arm_names;
-  auto add_arm = [&](const toml::table& keys, const std::string& suffix, const std::string& where,
-                     StudyArm arm) -> const StudyArm& {
-    toml::table merged = common;
-    for (const auto& [k, v] : keys) merged.insert_or_assign(k, v);
-    Config config = report_preset();
-    apply_toml(config, toml_text(merged), where);
-    config.seed = study.seeds.front();
-    // Arms of another preset than the report's say so first (studies/mujoco.toml mixes two).
-    const std::string name =
-        (config.preset == "report" ? "" : config.preset + "_") + config.env + "_" + config.noise + suffix;
-    validate(config, where + " arm " + name);
-    if (config.test_episodes < 1)
-      throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
-                                   "are over the final noise-free test returns)",
-                                   where, name));
-    if (!arm_names.insert(name).second)
-      throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
-    arm.name = name;
-    arm.config = config;
-    if (const auto it = thresholds.find(config.env); it != thresholds.end())
-      arm.success_threshold = it->second;
-    else
-      arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
-    if (const auto it = slump_rules.find(config.env); it != slump_rules.end()) arm.slump = it->second;
-    if (const auto it = goals.find(config.env); it != goals.end()) arm.goal_return = it->second;
-    study.arms.push_back(arm);
-    return study.arms.back();
-  };
-  auto check_key = [](const std::string& key, const std::string& where, const char* what) {
-    if (key == "seed")
-      throw UsageError(fmt::format("{}: 'seed' cannot be a {} key (the study's 'seeds' list sets it)", where, what));
-  };
+void check_axis_key(const std::string& key, const std::string& where, const char* what) {
+  if (key == "seed")
+    throw UsageError(fmt::format("{}: 'seed' cannot be a {} key (the study's 'seeds' list sets it)", where, what));
+}
 
-  // [[grid]]: every combination of the listed values is an arm.
-  for (std::size_t g = 0; grids && g < grids->size(); ++g) {
-    const toml::table& grid = *grids->get(g)->as_table();
-    const std::string where = fmt::format("{} [[grid]] {}", source, g + 1);
-    // Axes: env first, noise second, then the other keys in file (alphabetical) order.
-    std::vector<std::string> keys;
-    for (const auto& [key, node] : grid) keys.emplace_back(key.str());
-    std::stable_sort(keys.begin(), keys.end(), [](const std::string& a, const std::string& b) {
-      auto rank = [](const std::string& k) { return k == "env" ? 0 : k == "noise" ? 1 : 2; };
-      return rank(a) < rank(b);
-    });
-    std::vector<std::vector<const toml::node*>> values;
-    for (const auto& key : keys) {
-      check_key(key, where, "grid");
-      values.push_back(axis_values(key, *grid.get(key), where + " key '" + key + "'"));
-    }
-    // Every combination, the first axis outermost (an odometer over `pick`).
-    std::vector<std::size_t> pick(keys.size(), 0);
-    for (;;) {
-      toml::table chosen;
-      StudyArm arm;
-      std::string suffix;
-      for (std::size_t i = 0; i < keys.size(); ++i) {
-        const toml::node& v = *values[i][pick[i]];
-        chosen.insert_or_assign(keys[i], v);
-        arm.axes.emplace_back(keys[i], label(v));
-        if (keys[i] != "env" && keys[i] != "noise" && values[i].size() > 1) suffix += "_" + keys[i] + "-" + label(v);
-      }
-      add_arm(chosen, suffix, where, arm);
-      std::size_t i = keys.size();
-      while (i > 0 && ++pick[i - 1] == values[i - 1].size()) pick[--i] = 0;
-      if (i == 0) break;
-    }
+// ---- expand: [[grid]] and [[sweep]] tables into arms, each validated as it is added ----------
+
+class ArmBuilder {
+ public:
+  ArmBuilder(const StudyFile& file, Study& study) : file_(file), study_(study) {}
+  // Every combination of the grid's listed values is an arm.
+  void grid(const toml::table& grid, const std::string& where);
+  // env and noise are crossed as in a grid, each combination a base arm; every other key is varied
+  // alone around each base, one arm per value (a value equal to the base's is the base).
+  void sweep(const toml::table& sweep, const std::string& where);
+
+ private:
+  Config config_of(const toml::table& keys, const std::string& where) const;
+  const StudyArm& add(const toml::table& keys, const std::string& suffix, const std::string& where, StudyArm arm);
+  std::string base_of(const toml::table& base_keys, const std::string& where);
+
+  const StudyFile& file_;
+  Study& study_;
+  std::set<std::string> names_;
+};
+
+// [set] with `keys` on top, for the study's first seed.
+Config ArmBuilder::config_of(const toml::table& keys, const std::string& where) const {
+  toml::table merged = file_.common;
+  for (const auto& [k, v] : keys) merged.insert_or_assign(k, v);
+  Config config = report_preset();
+  apply_toml(config, toml_text(merged), where);
+  config.seed = file_.seeds.front();
+  return config;
+}
+
+// One arm: names are [<preset>_]<env>_<noise><suffix>; a name seen before is refused.
+const StudyArm& ArmBuilder::add(const toml::table& keys, const std::string& suffix, const std::string& where,
+                                StudyArm arm) {
+  const Config config = config_of(keys, where);
+  // Arms of another preset than the report's say so first (studies/mujoco.toml mixes two).
+  const std::string name =
+      (config.preset == "report" ? "" : config.preset + "_") + config.env + "_" + config.noise + suffix;
+  validate(config, where + " arm " + name);
+  if (config.test_episodes < 1)
+    throw UsageError(fmt::format("{} arm {}: key 'test_episodes' must be at least 1 in a study (its statistics "
+                                 "are over the final noise-free test returns)",
+                                 where, name));
+  if (!names_.insert(name).second) throw UsageError(fmt::format("{}: arm '{}' appears twice in the study", where, name));
+  arm.name = name;
+  arm.config = config;
+  if (const auto it = file_.thresholds.find(config.env); it != file_.thresholds.end())
+    arm.success_threshold = it->second;
+  else
+    arm.success_threshold = make_env(config.env)->spec().reward_threshold;  // none: no success rate
+  if (const auto it = file_.slump_rules.find(config.env); it != file_.slump_rules.end()) arm.slump = it->second;
+  if (const auto it = file_.goals.find(config.env); it != file_.goals.end()) arm.goal_return = it->second;
+  study_.arms.push_back(arm);
+  return study_.arms.back();
+}
+
+void ArmBuilder::grid(const toml::table& grid, const std::string& where) {
+  // Axes: env first, noise second, then the other keys in file (alphabetical) order.
+  std::vector<std::string> keys;
+  for (const auto& [key, node] : grid) keys.emplace_back(key.str());
+  std::stable_sort(keys.begin(), keys.end(), [](const std::string& a, const std::string& b) {
+    auto rank = [](const std::string& k) { return k == "env" ? 0 : k == "noise" ? 1 : 2; };
+    return rank(a) < rank(b);
+  });
+  std::vector<std::vector<const toml::node*>> values;
+  for (const auto& key : keys) {
+    check_axis_key(key, where, "grid");
+    values.push_back(axis_values(key, *grid.get(key), where + " key '" + key + "'"));
   }
-
-  // [[sweep]]: env and noise are crossed as in a grid, each combination a base arm; every other key
-  // is varied alone around each base, one arm per value (a value equal to the base's is the base).
-  for (std::size_t w = 0; sweeps && w < sweeps->size(); ++w) {
-    const toml::table& sweep = *sweeps->get(w)->as_table();
-    const std::string where = fmt::format("{} [[sweep]] {}", source, w + 1);
-    std::vector<const toml::node*> envs{nullptr}, noises{nullptr};
-    std::vector<std::string> swept;
-    for (const auto& [key, node] : sweep) {
-      const std::string k(key.str());
-      check_key(k, where, "sweep");
-      if (k == "env") envs = axis_values(k, node, where + " key 'env'");
-      else if (k == "noise") noises = axis_values(k, node, where + " key 'noise'");
-      else swept.push_back(k);
+  // Every combination, the first axis outermost (an odometer over `pick`).
+  std::vector<std::size_t> pick(keys.size(), 0);
+  for (;;) {
+    toml::table chosen;
+    StudyArm arm;
+    std::string suffix;
+    for (std::size_t i = 0; i < keys.size(); ++i) {
+      const toml::node& v = *values[i][pick[i]];
+      chosen.insert_or_assign(keys[i], v);
+      arm.axes.emplace_back(keys[i], label(v));
+      if (keys[i] != "env" && keys[i] != "noise" && values[i].size() > 1) suffix += "_" + keys[i] + "-" + label(v);
     }
-    if (swept.empty())
-      throw UsageError(where + ": a sweep needs a key to vary besides env and noise (use [[grid]] for a plain arm)");
-    for (const toml::node* env : envs)
-      for (const toml::node* noise : noises) {
-        toml::table base_keys;
-        if (env) base_keys.insert("env", *env);
-        if (noise) base_keys.insert("noise", *noise);
-        StudyArm base_arm;
-        base_arm.sweep_base = true;
-        const StudyArm* found = nullptr;
-        toml::table merged = common;
-        for (const auto& [k, v] : base_keys) merged.insert_or_assign(k, v);
-        Config base_config = report_preset();
-        apply_toml(base_config, toml_text(merged), where);
-        const std::string base_name = base_config.env + "_" + base_config.noise;
-        for (const auto& a : study.arms)
-          if (a.name == base_name) found = &a;
-        if (found && !found->sweep_base)
-          throw UsageError(fmt::format("{}: the sweep's base arm '{}' is also an arm of a [[grid]]", where, base_name));
-        const std::string base = found ? found->name : add_arm(base_keys, "", where, base_arm).name;
-        Config base_now = base_config;
-        base_now.seed = study.seeds.front();
-        for (const auto& key : swept) {
-          for (const toml::node* v : axis_values(key, *sweep.get(key), where + " key '" + key + "'")) {
-            toml::table keys = base_keys;
-            keys.insert_or_assign(key, *v);
-            toml::table m = merged;
-            m.insert_or_assign(key, *v);
-            Config point = report_preset();
-            apply_toml(point, toml_text(m), where);
-            point.seed = base_now.seed;
-            if (point == base_now) continue;  // the base itself: shared by every axis
-            StudyArm arm;
-            arm.sweep_key = key;
-            arm.sweep_value = label(*v);
-            arm.sweep_of = base;
-            add_arm(keys, "_" + key + "-" + label(*v), where, arm);
-          }
+    add(chosen, suffix, where, arm);
+    std::size_t i = keys.size();
+    while (i > 0 && ++pick[i - 1] == values[i - 1].size()) pick[--i] = 0;
+    if (i == 0) break;
+  }
+}
+
+// A sweep's base arm for these env and noise keys: the arm of that name another sweep added, or a new one.
+std::string ArmBuilder::base_of(const toml::table& base_keys, const std::string& where) {
+  const Config base_config = config_of(base_keys, where);
+  const std::string base_name = base_config.env + "_" + base_config.noise;
+  for (const auto& a : study_.arms) {
+    if (a.name != base_name) continue;
+    if (!a.sweep_base)
+      throw UsageError(fmt::format("{}: the sweep's base arm '{}' is also an arm of a [[grid]]", where, base_name));
+    return a.name;
+  }
+  StudyArm base_arm;
+  base_arm.sweep_base = true;
+  return add(base_keys, "", where, base_arm).name;
+}
+
+void ArmBuilder::sweep(const toml::table& sweep, const std::string& where) {
+  std::vector<const toml::node*> envs{nullptr}, noises{nullptr};
+  std::vector<std::string> swept;
+  for (const auto& [key, node] : sweep) {
+    const std::string k(key.str());
+    check_axis_key(k, where, "sweep");
+    if (k == "env") envs = axis_values(k, node, where + " key 'env'");
+    else if (k == "noise") noises = axis_values(k, node, where + " key 'noise'");
+    else swept.push_back(k);
+  }
+  if (swept.empty())
+    throw UsageError(where + ": a sweep needs a key to vary besides env and noise (use [[grid]] for a plain arm)");
+  for (const toml::node* env : envs)
+    for (const toml::node* noise : noises) {
+      toml::table base_keys;
+      if (env) base_keys.insert("env", *env);
+      if (noise) base_keys.insert("noise", *noise);
+      const std::string base = base_of(base_keys, where);
+      const Config base_config = config_of(base_keys, where);
+      for (const auto& key : swept)
+        for (const toml::node* v : axis_values(key, *sweep.get(key), where + " key '" + key + "'")) {
+          toml::table keys = base_keys;
+          keys.insert_or_assign(key, *v);
+          if (config_of(keys, where) == base_config) continue;  // the base itself: shared by every axis
+          StudyArm arm;
+          arm.sweep_key = key;
+          arm.sweep_value = label(*v);
+          arm.sweep_of = base;
+          add(keys, "_" + key + "-" + label(*v), where, arm);
         }
-      }
-  }
+    }
+}
+
+// Every arm with every seed: the runs, runs/<arm>/seed<N>.
+std::vector<StudyRun> runs_of(const Study& study) {
+  std::vector<StudyRun> runs;
   for (std::size_t a = 0; a < study.arms.size(); ++a)
     for (auto seed : study.seeds) {
       StudyRun run;
@@ -279,8 +318,26 @@ Study parse_study(const std::string& text, const std::string& source) {
       run.config = study.arms[a].config;
       run.config.seed = seed;
       run.dir = fmt::format("runs/{}/seed{}", study.arms[a].name, seed);
-      study.runs.push_back(run);
+      runs.push_back(run);
     }
+  return runs;
+}
+
+}  // namespace
+
+Study parse_study(const std::string& text, const std::string& source) {
+  const toml::table t = parse_toml(text, source);
+  const StudyFile file = read_study_file(t, source);
+  Study study;
+  study.text = text;
+  study.name = file.name;
+  study.seeds = file.seeds;
+  ArmBuilder arms(file, study);
+  for (std::size_t g = 0; file.grids && g < file.grids->size(); ++g)
+    arms.grid(*file.grids->get(g)->as_table(), fmt::format("{} [[grid]] {}", source, g + 1));
+  for (std::size_t w = 0; file.sweeps && w < file.sweeps->size(); ++w)
+    arms.sweep(*file.sweeps->get(w)->as_table(), fmt::format("{} [[sweep]] {}", source, w + 1));
+  study.runs = runs_of(study);
   return study;
 }
 
