@@ -125,7 +125,7 @@ add_library(ddpg_core SHARED
   src/train/build_info.cpp
   src/train/replay_buffer.cpp
   src/train/exploration.cpp
-  src/train/action_map.cpp
+  src/policy/action_map.cpp
   src/train/agents.cpp
   src/train/run.cpp
   src/train/run_checkpoint.cpp

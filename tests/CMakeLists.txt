@@ -30,6 +30,7 @@ add_executable(ddpg_tests
   policy_test.cpp
   statistics_test.cpp
   study_report_test.cpp
+  study_plan_test.cpp
   cpu_engine_test.cpp
   update_math_test.cpp
   batched_ddpg_test.cpp

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "ddpg/train/action_map.h"
+#include "ddpg/policy/action_map.h"
 #include "ddpg/base/config.h"
 #include "ddpg/train/exploration.h"
 

@@ -17,7 +17,8 @@ ReferenceUpdate::ReferenceUpdate(AgentState& state)
       critic_optimizer_(adam_interop::bound_to(critic_->parameters(), state.critic_adam_)),
       seen_version_(state.version()),
       rows_(state.config().batch_size, state.observation_size(), state.action_size(), state.device()) {
-  act_input_ = torch::zeros({1, state.observation_size()}, torch::TensorOptions().device(state.device()));
+  act_host_ = torch::zeros({1, state.observation_size()});
+  act_input_ = state.device().is_cpu() ? act_host_ : torch::zeros({1, state.observation_size()}, state.device());
 }
 
 void ReferenceUpdate::follow_loads() {
@@ -87,8 +88,8 @@ UpdateStats ReferenceUpdate::take_update_stats(std::int64_t) { return take_stats
 
 void ReferenceUpdate::act_one(const float* observation, float* action) {
   torch::NoGradGuard no_grad;
-  act_input_.copy_(
-      torch::from_blob(const_cast<float*>(observation), {1, state_.observation_size()}, torch::kFloat32));
+  std::copy_n(observation, state_.observation_size(), act_host_.data_ptr<float>());
+  act_input_.copy_(act_host_);
   const bool bn = actor_->spec.batch_norm;
   if (bn) actor_->eval();  // acting normalizes with the running statistics
   const auto mu = actor_->forward(act_input_).to(torch::kCPU);

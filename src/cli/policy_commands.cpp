@@ -8,7 +8,7 @@
 #include <torch/torch.h>
 
 #include "commands.h"
-#include "ddpg/train/action_map.h"
+#include "ddpg/policy/action_map.h"
 #include "ddpg/train/build_info.h"
 #include "ddpg/base/config.h"
 #include "ddpg/agent/agent_state.h"

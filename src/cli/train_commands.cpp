@@ -185,34 +185,28 @@ std::string default_run_dir(const Config& c) {
   return fmt::format("runs/{}_{}_seed{}_{}", c.env, c.noise, c.seed, stamp);
 }
 
-int run_train(const TrainArgs& args) {
-  if (args.help_config) {
-    std::cout << "Config keys (TOML files, --set key=value). Defaults are the report preset.\n\n"
-              << config_reference();
-    return 0;
-  }
-  if (!args.resume_dir.empty() &&
-      (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.env.empty()))
-    throw UsageError("--resume takes the run's own config: use --set for the keys that may change, not "
-                     "--config, --preset, --env or --out");
-  // A group: its file, or a directory with one (group.toml, from --seeds).
-  std::string group_file = args.group_file;
+// A group's runs from its file, or from a directory with one (group.toml, from --seeds); none: "".
+std::string group_file_of(const TrainArgs& args) {
   std::error_code ec;
   if (!args.resume_dir.empty() && std::filesystem::exists(std::filesystem::path(args.resume_dir) / "group.toml", ec))
-    group_file = (std::filesystem::path(args.resume_dir) / "group.toml").string();
-  if (!group_file.empty()) {
-    if (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.seeds.empty() ||
-        args.seed >= 0 || !args.env.empty())
-      throw UsageError("--group (and --resume of a group) take the runs' own configs: only --set and --device apply");
-    std::vector<GroupRun> runs = read_group_file(group_file);
-    for (auto& r : runs) {
-      for (const auto& o : args.overrides) apply_override(r.config, o);
-      if (!args.device.empty()) r.config.device = args.device;
-    }
-    return run_group_command(std::move(runs), group_file);
+    return (std::filesystem::path(args.resume_dir) / "group.toml").string();
+  return args.group_file;
+}
+
+int train_group_file(const TrainArgs& args, const std::string& group_file) {
+  if (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.seeds.empty() ||
+      args.seed >= 0 || !args.env.empty())
+    throw UsageError("--group (and --resume of a group) take the runs' own configs: only --set and --device apply");
+  std::vector<GroupRun> runs = read_group_file(group_file);
+  for (auto& r : runs) {
+    for (const auto& o : args.overrides) apply_override(r.config, o);
+    if (!args.device.empty()) r.config.device = args.device;
   }
-  if (!args.seeds.empty() && (!args.resume_dir.empty() || args.seed >= 0))
-    throw UsageError("--seeds names every seed of the group: not with --seed or --resume");
+  return run_group_command(std::move(runs), group_file);
+}
+
+// The run's config: the resumed run's, or a preset; then --config's file, --set, --env, --seed, --device.
+Config config_of(const TrainArgs& args) {
   Config config = !args.resume_dir.empty() ? load_run_config(args.resume_dir)
                   : args.preset_name.empty() ? report_preset()
                                              : preset(args.preset_name);
@@ -235,30 +229,31 @@ int run_train(const TrainArgs& args) {
   if (args.seed >= 0) config.seed = static_cast<std::uint64_t>(args.seed);
   if (!args.device.empty()) config.device = args.device;
   validate(config, args.overrides.empty() ? source : source + " with --set");
-  if (args.print_config) {
-    std::cout << to_toml(config);
-    return 0;
-  }
+  return config;
+}
 
-  if (!args.seeds.empty()) {
-    // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml:
-    // none of them written for a group that this machine cannot hold.
-    const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds, "--seeds");
-    const auto count = static_cast<std::int64_t>(seeds.size());
-    check_group_fits(config, count, count * config.buffer_size);
-    const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
-    create_run_directory(dir);
-    GroupFiles group{(std::filesystem::path(dir) / "group.toml").string(), {}};
-    std::vector<GroupRun> runs;
-    for (auto seed : seeds) {
-      Config c = config;
-      c.seed = seed;
-      group.members.push_back({c, fmt::format("seed{}", seed), fmt::format("configs/seed{}.toml", seed)});
-      runs.push_back({c, (std::filesystem::path(dir) / group.members.back().dir).string()});
-    }
-    write_group_files(group);
-    return run_group_command(std::move(runs), dir + "/group.toml");
+int train_seed_group(const TrainArgs& args, const Config& config) {
+  // DIR/seed<N>/ for each seed, their configs in DIR/configs/, the group in DIR/group.toml:
+  // none of them written for a group that this machine cannot hold.
+  const std::vector<std::uint64_t> seeds = parse_seed_list(args.seeds, "--seeds");
+  const auto count = static_cast<std::int64_t>(seeds.size());
+  check_group_fits(config, count, count * config.buffer_size);
+  const std::string dir = args.out.empty() ? default_run_dir(config) : args.out;
+  create_run_directory(dir);
+  GroupFiles group{(std::filesystem::path(dir) / "group.toml").string(), {}};
+  std::vector<GroupRun> runs;
+  for (auto seed : seeds) {
+    Config c = config;
+    c.seed = seed;
+    group.members.push_back({c, fmt::format("seed{}", seed), fmt::format("configs/seed{}.toml", seed)});
+    runs.push_back({c, (std::filesystem::path(dir) / group.members.back().dir).string()});
   }
+  write_group_files(group);
+  return run_group_command(std::move(runs), dir + "/group.toml");
+}
+
+// One run: started, or resumed from its latest checkpoint.
+int train_single(const TrainArgs& args, const Config& config) {
   const std::string run_dir =
       !args.resume_dir.empty() ? args.resume_dir : args.out.empty() ? default_run_dir(config) : args.out;
   TrainOptions options;
@@ -309,6 +304,28 @@ int run_train(const TrainArgs& args) {
   std::cout << fmt::format("done: {} env steps in {:.1f} s ({:.0f} training steps/s); {}\nrun directory: {}\n",
                            r.total_steps, r.wall_seconds, r.steps_per_second, test, r.run_dir);
   return 0;
+}
+
+int run_train(const TrainArgs& args) {
+  if (args.help_config) {
+    std::cout << "Config keys (TOML files, --set key=value). Defaults are the report preset.\n\n"
+              << config_reference();
+    return 0;
+  }
+  if (!args.resume_dir.empty() &&
+      (!args.config_path.empty() || !args.preset_name.empty() || !args.out.empty() || !args.env.empty()))
+    throw UsageError("--resume takes the run's own config: use --set for the keys that may change, not "
+                     "--config, --preset, --env or --out");
+  if (const std::string group_file = group_file_of(args); !group_file.empty()) return train_group_file(args, group_file);
+  if (!args.seeds.empty() && (!args.resume_dir.empty() || args.seed >= 0))
+    throw UsageError("--seeds names every seed of the group: not with --seed or --resume");
+  const Config config = config_of(args);
+  if (args.print_config) {
+    std::cout << to_toml(config);
+    return 0;
+  }
+  if (!args.seeds.empty()) return train_seed_group(args, config);
+  return train_single(args, config);
 }
 
 struct BenchArgs {

@@ -8,8 +8,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
+#include <torch/version.h>
 
-#include "ddpg/train/build_info.h"
 #include "ddpg/base/config.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/base/run_files.h"
@@ -146,7 +146,8 @@ PolicyMetadata policy_metadata(const Config& config, const EnvSpec& env, std::in
   m.training_steps = training_steps;
   m.training_episodes = training_episodes;
   m.final_test_return = final_test_return;
-  m.torch_version = build_info().torch_version;
+  m.torch_version = std::to_string(TORCH_VERSION_MAJOR) + "." + std::to_string(TORCH_VERSION_MINOR) + "." +
+                    std::to_string(TORCH_VERSION_PATCH);
   return m;
 }
 

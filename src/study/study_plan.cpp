@@ -2,6 +2,8 @@
 #include "ddpg/study/study_plan.h"
 
 #include <algorithm>
+#include <map>
+#include <tuple>
 #include <fstream>
 
 #include <fmt/format.h>
@@ -185,6 +187,45 @@ void materialize(const Study& study, const Plan& plan, const fs::path& out, cons
     else write_file_atomically((out / u.config_file).string(), to_toml(config_on(*u.tasks.front(), u.device)));
   }
   write_file_atomically((out / "study.toml").string(), study.text);
+}
+
+namespace {
+
+std::string assignment_text(const std::vector<std::tuple<std::string, std::string, std::size_t>>& groups) {
+  if (groups.empty()) return "";
+  std::map<std::string, std::size_t> per_device;
+  for (const auto& [name, device, runs] : groups) per_device[device] += runs;
+  std::string s = "\nbatched groups by device:\n";
+  for (const auto& [name, device, runs] : groups) s += fmt::format("  {} on {}: {} runs\n", name, device, runs);
+  for (const auto& [device, runs] : per_device) s += fmt::format("  {}: {} runs in all\n", device, runs);
+  return s;
+}
+
+}  // namespace
+
+std::string group_assignment(const Plan& plan) {
+  std::vector<std::tuple<std::string, std::string, std::size_t>> groups;
+  for (const Unit& u : plan.units)
+    if (u.group) groups.emplace_back(u.name, u.device, u.tasks.size());
+  return assignment_text(groups);
+}
+
+std::string group_assignment(const fs::path& out) {
+  std::vector<std::tuple<std::string, std::string, std::size_t>> groups;
+  std::error_code ec;
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(out / "groups", ec))
+    if (e.path().extension() == ".toml") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    try {
+      const auto runs = read_group_file(f.string());
+      groups.emplace_back(f.stem().string(), runs.front().config.device, runs.size());
+    } catch (const std::exception&) {
+      // an unreadable group file: the status table says how its runs stand
+    }
+  }
+  return assignment_text(groups);
 }
 
 long long expected_steps(const Config& c) {

@@ -49,6 +49,119 @@ struct Running {
   bool asked_to_stop = false;
 };
 
+// The plan's units as child processes, N at a time: started, waited for, and reported on.
+class Launcher {
+ public:
+  Launcher(const Study& study, const StudyOptions& options, Plan& plan, StudyProgress& progress)
+      : study_(study), options_(options), out_(options.out), plan_(plan), progress_(progress) {}
+  void run();
+
+ private:
+  bool stopping() const { return options_.stop_signal && options_.stop_signal->load() != 0; }
+  void start_what_fits();
+  void ended(Running& r, int code);
+  void print_progress(bool newline);
+  double elapsed() const { return std::chrono::duration<double>(Clock::now() - t0_).count(); }
+
+  const Study& study_;
+  const StudyOptions& options_;
+  const fs::path out_;
+  Plan& plan_;
+  StudyProgress& progress_;
+  std::vector<Running> running_;
+  std::vector<const Task*> ended_;  // finished or failed in this invocation
+  std::size_t next_ = 0;
+  const Clock::time_point t0_ = Clock::now();
+};
+
+void Launcher::start_what_fits() {
+  while (!stopping() && next_ < plan_.units.size() && static_cast<int>(running_.size()) < options_.jobs) {
+    Unit& u = plan_.units[next_++];
+    std::vector<std::string> argv = {options_.program};
+    for (auto& a : train_args(u, out_)) argv.push_back(std::move(a));
+    // Its own process group: a Ctrl-C reaches the study, which then asks each process to stop.
+    // If the study dies, training checkpoints and stops instead of running on unsupervised.
+    running_.push_back({&u, std::make_unique<ChildProcess>(argv, SpawnOptions{u.log, true, true, false})});
+    if (options_.interactive) continue;
+    if (!u.group)
+      std::cout << fmt::format("{} {}\n", u.tasks.front()->state == RunState::kResume ? "resume" : "start", u.name);
+    else
+      std::cout << fmt::format("start {}: {} runs as one batched group\n", u.name, u.tasks.size());
+  }
+}
+
+void Launcher::ended(Running& r, int code) {
+  const Unit& u = *r.unit;
+  const double took = std::chrono::duration<double>(Clock::now() - r.started).count();
+  if (code == 0) {
+    for (const Task* t : u.tasks) {
+      ++progress_.done;
+      ended_.push_back(t);
+      if (options_.interactive) std::cout << "\r\033[K";
+      std::cout << fmt::format("finished {} in {}: {}\n", run_name(study_, *t), duration_text(took),
+                               outcome(out_ / t->run->dir));
+    }
+  } else if (!(r.asked_to_stop && (code == 130 || code == 143))) {  // else checkpointed: the next invocation resumes it
+    progress_.failed += static_cast<int>(u.tasks.size());
+    for (const Task* t : u.tasks) ended_.push_back(t);
+    if (options_.interactive) std::cout << "\r\033[K";
+    std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", u.name, code, last_line_of(u.log), u.log);
+  }
+}
+
+void Launcher::print_progress(bool newline) {
+  long long remaining = 0, done_now = 0;
+  auto count = [&](const Task& t, long long now) {
+    remaining += std::max(0LL, t.expected - now);
+    done_now += std::max(0LL, now - t.steps_at_start);
+  };
+  std::size_t runs_running = 0, runs_left = 0;
+  for (const auto* t : ended_) count(*t, t->expected);
+  for (const auto& r : running_)
+    for (const auto* t : r.unit->tasks) count(*t, recorded_steps(out_ / t->run->dir)), ++runs_running;
+  for (std::size_t i = next_; i < plan_.units.size(); ++i)
+    for (const auto* t : plan_.units[i].tasks) count(*t, t->steps_at_start), ++runs_left;
+  const double rate = static_cast<double>(done_now) / std::max(elapsed(), 1e-9);
+  const std::string line =
+      fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress_.done, runs_running, runs_left,
+                  progress_.failed ? fmt::format(", {} FAILED", progress_.failed) : "", duration_text(elapsed()),
+                  done_now > 0 ? duration_text(static_cast<double>(remaining) / rate) : "?");
+  if (options_.interactive) std::cout << '\r' << line << "\033[K" << (newline ? "\n" : "") << std::flush;
+  else std::cout << line << std::endl;
+}
+
+void Launcher::run() {
+  const auto report_every = std::chrono::seconds(options_.interactive ? 1 : 60);
+  auto next_report = Clock::now() + report_every;
+  for (;;) {
+    if (stopping()) {
+      // Each process is asked once: it checkpoints and exits 130/143 (a second signal would stop it at once).
+      for (auto& r : running_)
+        if (!r.asked_to_stop) {
+          r.process->signal(SIGTERM);
+          r.asked_to_stop = true;
+        }
+    }
+    start_what_fits();
+    if (running_.empty()) break;
+    std::vector<ChildProcess*> children;
+    for (auto& r : running_) children.push_back(r.process.get());
+    const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(next_report - Clock::now());
+    for (auto* child : wait_for_children(children, std::max(wait, std::chrono::milliseconds(0)), options_.wake_fd)) {
+      const auto it =
+          std::find_if(running_.begin(), running_.end(), [&](const Running& r) { return r.process.get() == child; });
+      ended(*it, *child->exit_code());
+      running_.erase(it);
+    }
+    if (Clock::now() >= next_report) {
+      print_progress(false);
+      next_report = Clock::now() + report_every;
+    }
+  }
+  if (stopping()) progress_.stopped_by_signal = options_.stop_signal->load();
+  print_progress(true);
+}
+
 }  // namespace
 
 StudyProgress run_study(const Study& study, const StudyOptions& options) {
@@ -74,97 +187,12 @@ StudyProgress run_study(const Study& study, const StudyOptions& options) {
                                                      : fmt::format(" ({} batched groups on {})", plan.units.size(),
                                                                    options.device))
             << std::flush;
-
+  std::cout << group_assignment(plan) << std::flush;
   if (todo > 0 && options.device == "cpu") {
     const std::string warning = blas_warning(plan, out, options.blas);
     if (!warning.empty()) std::cerr << warning << "\n" << std::flush;
   }
-
-  const auto t0 = Clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
-  std::vector<Running> running;
-  std::vector<const Task*> ended;  // finished or failed in this invocation
-  std::size_t next = 0;
-  auto print_progress = [&](bool newline) {
-    long long remaining = 0, done_now = 0;
-    auto count = [&](const Task& t, long long now) {
-      remaining += std::max(0LL, t.expected - now);
-      done_now += std::max(0LL, now - t.steps_at_start);
-    };
-    std::size_t runs_running = 0, runs_left = 0;
-    for (const auto* t : ended) count(*t, t->expected);
-    for (const auto& r : running)
-      for (const auto* t : r.unit->tasks) count(*t, recorded_steps(out / t->run->dir)), ++runs_running;
-    for (std::size_t i = next; i < plan.units.size(); ++i)
-      for (const auto* t : plan.units[i].tasks) count(*t, t->steps_at_start), ++runs_left;
-    const double rate = static_cast<double>(done_now) / std::max(elapsed(), 1e-9);
-    const std::string line =
-        fmt::format("[{} done, {} running, {} left{}] {} elapsed, ETA ~{}", progress.done, runs_running, runs_left,
-                    progress.failed ? fmt::format(", {} FAILED", progress.failed) : "", duration_text(elapsed()),
-                    done_now > 0 ? duration_text(static_cast<double>(remaining) / rate) : "?");
-    if (options.interactive) std::cout << '\r' << line << "\033[K" << (newline ? "\n" : "") << std::flush;
-    else std::cout << line << std::endl;
-  };
-  auto stopping = [&] { return options.stop_signal && options.stop_signal->load() != 0; };
-  const auto report_every = std::chrono::seconds(options.interactive ? 1 : 60);
-  auto next_report = Clock::now() + report_every;
-
-  for (;;) {
-    if (stopping()) {
-      // Each process is asked once: it checkpoints and exits 130/143 (a second signal would stop it at once).
-      for (auto& r : running)
-        if (!r.asked_to_stop) {
-          r.process->signal(SIGTERM);
-          r.asked_to_stop = true;
-        }
-    }
-    while (!stopping() && next < plan.units.size() && static_cast<int>(running.size()) < options.jobs) {
-      Unit& u = plan.units[next++];
-      std::vector<std::string> argv = {options.program};
-      for (auto& a : train_args(u, out)) argv.push_back(std::move(a));
-      // Its own process group: a Ctrl-C reaches the study, which then asks each process to stop.
-      // If the study dies, training checkpoints and stops instead of running on unsupervised.
-      running.push_back({&u, std::make_unique<ChildProcess>(argv, SpawnOptions{u.log, true, true, false})});
-      if (!options.interactive) {
-        if (!u.group)
-          std::cout << fmt::format("{} {}\n", u.tasks.front()->state == RunState::kResume ? "resume" : "start", u.name);
-        else
-          std::cout << fmt::format("start {}: {} runs as one batched group\n", u.name, u.tasks.size());
-      }
-    }
-    if (running.empty()) break;
-
-    std::vector<ChildProcess*> children;
-    for (auto& r : running) children.push_back(r.process.get());
-    const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(next_report - Clock::now());
-    for (auto* child : wait_for_children(children, std::max(wait, std::chrono::milliseconds(0)), options.wake_fd)) {
-      const auto it = std::find_if(running.begin(), running.end(), [&](const Running& r) { return r.process.get() == child; });
-      const Unit& u = *it->unit;
-      const int code = *child->exit_code();
-      const double took = std::chrono::duration<double>(Clock::now() - it->started).count();
-      if (code == 0) {
-        for (const Task* t : u.tasks) {
-          ++progress.done;
-          ended.push_back(t);
-          if (options.interactive) std::cout << "\r\033[K";
-          std::cout << fmt::format("finished {} in {}: {}\n", run_name(study, *t), duration_text(took),
-                                   outcome(out / t->run->dir));
-        }
-      } else if (!(it->asked_to_stop && (code == 130 || code == 143))) {  // else checkpointed: the next invocation resumes it
-        progress.failed += static_cast<int>(u.tasks.size());
-        for (const Task* t : u.tasks) ended.push_back(t);
-        if (options.interactive) std::cout << "\r\033[K";
-        std::cout << fmt::format("FAILED {} (exit {}): {}; log: {}\n", u.name, code, last_line_of(u.log), u.log);
-      }
-      running.erase(it);
-    }
-    if (Clock::now() >= next_report) {
-      print_progress(false);
-      next_report = Clock::now() + report_every;
-    }
-  }
-  if (stopping()) progress.stopped_by_signal = options.stop_signal->load();
-  print_progress(true);
+  Launcher(study, options, plan, progress).run();
   return progress;
 }
 

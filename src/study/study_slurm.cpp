@@ -214,94 +214,110 @@ SlurmTask read_slurm_task(const std::string& dir, int index) {
   return unit;
 }
 
-std::string study_status(const Study& study, const std::string& dir) {
-  const fs::path out(dir);
-  // The newest job's array tasks, by run directory.
-  const auto jobs = job_ids(out);
+namespace {
+
+// What the newest Slurm job of a study directory says of its runs: their queue states, and the logs
+// that train them.
+struct SlurmView {
+  std::string job;                            // "" without one
   std::map<std::string, std::string> queued;  // run dir -> squeue state
   std::map<std::string, std::string> log_of;  // run dir -> the newest log that trains it
-  if (!jobs.empty()) {
-    const std::string job = jobs.back();
-    toml::table tasks;
-    try {
-      tasks = toml::parse_file((out / "slurm" / "tasks.toml").string());
-    } catch (const toml::parse_error&) {
-    }
-    const auto states = queued_tasks(job, out / "slurm" / ".squeue.out");
-    if (const toml::array* list = tasks["task"].as_array()) {
-      for (std::size_t i = 0; i < list->size(); ++i) {
-        const toml::table& t = *list->get(i)->as_table();
-        std::vector<std::string> runs;
-        if (const auto run = t["run"].value<std::string>()) runs.push_back(*run);
-        if (const auto group = t["group"].value<std::string>()) {
-          try {
-            for (const auto& r : read_group_file((out / *group).string()))
-              runs.push_back(fs::relative(r.dir, out).lexically_normal().string());
-          } catch (const std::exception&) {
-          }
-        }
-        const auto s = states.find(std::to_string(i));
-        for (const auto& r : runs) {
-          if (s != states.end()) queued[r] = s->second;
-          log_of[r] = (out / "logs" / fmt::format("slurm-{}_{}.out", job, i)).string();
-        }
+};
+
+SlurmView slurm_view(const fs::path& out) {
+  SlurmView v;
+  const auto jobs = job_ids(out);
+  if (jobs.empty()) return v;
+  v.job = jobs.back();
+  toml::table tasks;
+  try {
+    tasks = toml::parse_file((out / "slurm" / "tasks.toml").string());
+  } catch (const toml::parse_error&) {
+  }
+  const auto states = queued_tasks(v.job, out / "slurm" / ".squeue.out");
+  const toml::array* list = tasks["task"].as_array();
+  for (std::size_t i = 0; list && i < list->size(); ++i) {
+    const toml::table& t = *list->get(i)->as_table();
+    std::vector<std::string> runs;
+    if (const auto run = t["run"].value<std::string>()) runs.push_back(*run);
+    if (const auto group = t["group"].value<std::string>()) {
+      try {
+        for (const auto& r : read_group_file((out / *group).string()))
+          runs.push_back(fs::relative(r.dir, out).lexically_normal().string());
+      } catch (const std::exception&) {
       }
     }
+    const auto s = states.find(std::to_string(i));
+    for (const auto& r : runs) {
+      if (s != states.end()) v.queued[r] = s->second;
+      v.log_of[r] = (out / "logs" / fmt::format("slurm-{}_{}.out", v.job, i)).string();
+    }
   }
+  return v;
+}
+
+enum class RunStatus { kDone, kRunning, kPending, kFailed };
+
+// A run is done (summary.json), running (its directory's lock is held, or Slurm runs it), pending
+// (queued, or not started), or failed: its newest log ends in an error line, which `why` gets.
+RunStatus status_of(const Study& study, const StudyRun& run, const fs::path& out, SlurmView& slurm, std::string& why) {
+  const fs::path d = out / run.dir;
+  std::error_code ec;
+  if (fs::exists(d / "summary.json", ec)) return RunStatus::kDone;
+  bool locked = false;
+  const int fd = ::open((d / ".lock").c_str(), O_RDWR | O_CLOEXEC);
+  if (fd >= 0) {
+    locked = ::flock(fd, LOCK_EX | LOCK_NB) != 0;
+    ::close(fd);
+  }
+  const auto q = slurm.queued.find(run.dir);
+  if (locked || (q != slurm.queued.end() && q->second == "RUNNING")) return RunStatus::kRunning;
+  if (q != slurm.queued.end()) return RunStatus::kPending;  // PENDING, REQUEUED, CONFIGURING...
+  std::string log = slurm.log_of.count(run.dir) ? slurm.log_of[run.dir] : "";
+  if (log.empty() || !fs::exists(log, ec))
+    log = (out / "logs" / fmt::format("{}_seed{}.log", study.arms[static_cast<std::size_t>(run.arm)].name, run.seed))
+              .string();
+  const std::string last = fs::exists(log, ec) ? last_line_of(log) : "";
+  if (last.rfind("ddpg: ", 0) == 0 && last.find("finished") == std::string::npos &&
+      last.find("checkpointed") == std::string::npos && last.find("requeueing") == std::string::npos) {
+    why = fmt::format("{}: {} ({})", run.dir, last, log);
+    return RunStatus::kFailed;
+  }
+  return RunStatus::kPending;
+}
+
+}  // namespace
+
+std::string study_status(const Study& study, const std::string& dir) {
+  const fs::path out(dir);
+  SlurmView slurm = slurm_view(out);
   struct Count {
     int done = 0, running = 0, pending = 0, failed = 0;
   };
-  std::vector<Count> counts(study.arms.size());
+  std::vector<Count> counts(study.arms.size() + 1);  // the last: all
   std::vector<std::string> failures;
   for (const auto& run : study.runs) {
-    Count& c = counts[static_cast<std::size_t>(run.arm)];
-    const fs::path d = out / run.dir;
-    std::error_code ec;
-    if (fs::exists(d / "summary.json", ec)) {
-      ++c.done;
-      continue;
-    }
-    // A run directory's lock is held while a process trains it.
-    bool locked = false;
-    const int fd = ::open((d / ".lock").c_str(), O_RDWR | O_CLOEXEC);
-    if (fd >= 0) {
-      locked = ::flock(fd, LOCK_EX | LOCK_NB) != 0;
-      ::close(fd);
-    }
-    const auto q = queued.find(run.dir);
-    if (locked || (q != queued.end() && q->second == "RUNNING")) {
-      ++c.running;
-      continue;
-    }
-    if (q != queued.end()) {  // PENDING, REQUEUED, CONFIGURING...
-      ++c.pending;
-      continue;
-    }
-    // Neither done, training nor queued: failed if its newest log ends in an error.
-    std::string log = log_of.count(run.dir) ? log_of[run.dir] : "";
-    if (log.empty() || !fs::exists(log, ec))
-      log = (out / "logs" / fmt::format("{}_seed{}.log", study.arms[static_cast<std::size_t>(run.arm)].name, run.seed)).string();
-    const std::string last = fs::exists(log, ec) ? last_line_of(log) : "";
-    if (last.rfind("ddpg: ", 0) == 0 && last.find("finished") == std::string::npos &&
-        last.find("checkpointed") == std::string::npos && last.find("requeueing") == std::string::npos) {
-      ++c.failed;
-      failures.push_back(fmt::format("{}: {} ({})", run.dir, last, log));
-    } else {
-      ++c.pending;
-    }
+    std::string why;
+    const RunStatus status = status_of(study, run, out, slurm, why);
+    for (Count* c : {&counts[static_cast<std::size_t>(run.arm)], &counts.back()})
+      switch (status) {
+        case RunStatus::kDone: ++c->done; break;
+        case RunStatus::kRunning: ++c->running; break;
+        case RunStatus::kPending: ++c->pending; break;
+        case RunStatus::kFailed: ++c->failed; break;
+      }
+    if (status == RunStatus::kFailed) failures.push_back(why);
   }
   std::string s = fmt::format("study '{}' in {}{}\n\n| arm | runs | done | running | pending | failed |\n"
                               "| --- | --- | --- | --- | --- | --- |\n",
-                              study.name, dir, jobs.empty() ? "" : fmt::format(" (Slurm job {})", jobs.back()));
-  Count total;
-  for (std::size_t a = 0; a < study.arms.size(); ++a) {
+                              study.name, dir, slurm.job.empty() ? "" : fmt::format(" (Slurm job {})", slurm.job));
+  for (std::size_t a = 0; a <= study.arms.size(); ++a) {
     const Count& c = counts[a];
-    s += fmt::format("| {} | {} | {} | {} | {} | {} |\n", study.arms[a].name, study.seeds.size(), c.done, c.running,
-                     c.pending, c.failed);
-    total.done += c.done, total.running += c.running, total.pending += c.pending, total.failed += c.failed;
+    s += fmt::format("| {} | {} | {} | {} | {} | {} |\n", a < study.arms.size() ? study.arms[a].name : "all",
+                     a < study.arms.size() ? study.seeds.size() : study.runs.size(), c.done, c.running, c.pending,
+                     c.failed);
   }
-  s += fmt::format("| all | {} | {} | {} | {} | {} |\n", study.runs.size(), total.done, total.running, total.pending,
-                   total.failed);
+  s += group_assignment(out);
   if (!failures.empty()) {
     s += "\nfailed:\n";
     for (const auto& f : failures) s += "  " + f + "\n";

@@ -127,12 +127,10 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
   return rows;
 }
 
-std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
-  configure_runtime(o.threads);
-  const torch::Device device = resolve_device(o.device);
-  if (!o.train_env.empty()) return task_training_rows(o);
-  std::vector<BenchRow> rows;
+namespace {
 
+// Raw env speed: a fixed action, resets included.
+void env_rows(const BenchOptions& o, std::vector<BenchRow>& rows) {
   for (const auto& id : registered_env_ids()) {
     auto env = make_env(id);
     std::vector<float> obs(env->observation_size());
@@ -148,104 +146,124 @@ std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
     });
     rows.push_back({"env steps/s " + id, 1000.0 / t, "steps/s", "random-free fixed action, resets included"});
   }
+}
 
-  // Where the CPU engine runs, each figure also with the reference update
-  // (autograd + torch::optim::Adam): a side-by-side ratio from one sitting.
-  struct Path {
-    std::string engine, suffix;
-  };
+// Where the CPU engine runs, each single-agent figure also with the reference update
+// (autograd + torch::optim::Adam): a side-by-side ratio from one sitting.
+struct Path {
+  std::string engine, suffix;
+};
+std::string path_note(const Path& p, const torch::Device& device) {
+  return p.engine == "auto" ? "CPU engine" : device.is_cpu() ? "reference" : "reference on " + device.str();
+}
+
+// One agent's update and acting on one path, at batch 64 and 256.
+void update_rows(const BenchOptions& o, const torch::Device& device, const Path& path, bool first,
+                 std::vector<BenchRow>& rows) {
+  Config c = report_preset();
+  c.engine = path.engine;
+  for (int batch : {64, 256}) {
+    c.batch_size = batch;
+    c.device = device.str();
+    const std::unique_ptr<Update> agent = make_update({c}, 3, 1, device, /*group=*/false);
+    ReplayBuffer replay(c.buffer_size, 3, 1);
+    Rng rng(1);
+    std::vector<float> s(3), a(1);
+    for (int i = 0; i < c.buffer_size; ++i) {
+      for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
+      a[0] = static_cast<float>(rng.uniform(-1, 1));
+      replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
+    }
+    const auto update = [&] {
+      replay.sample_rows(batch, rng, agent->minibatch(0));
+      agent->update({true});
+    };
+    // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
+    for (int i = 0; i < 200; ++i) update();
+    const double t = time_per_call(o.seconds, update, device);
+    rows.push_back({fmt::format("update, batch {}{}", batch, path.suffix), t * 1e3, "ms",
+                    "sample + critic + actor + soft updates; " + path_note(path, device)});
+    if (batch != 256) continue;
+    rows.push_back({"ATen calls per update" + path.suffix, aten_calls_per_call(update), "calls",
+                    "recorded operator calls, nested ones included, sampling included"});
+    if (first) {
+      const double ts = time_per_call(o.seconds / 4, [&] { replay.sample_rows(batch, rng, agent->minibatch(0)); },
+                                      device);
+      rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + row copies"});
+    }
+    std::vector<float> mu(1);
+    const double ta = time_per_call(o.seconds / 4, [&] { agent->act(s.data(), mu.data()); }, device);
+    rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us",
+                    "Update::act; " + path_note(path, device)});
+  }
+}
+
+// K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay.
+void batched_rows(const BenchOptions& o, const torch::Device& device, std::vector<BenchRow>& rows) {
+  for (auto [k, batch] : std::vector<std::pair<int, int>>{{1, 64}, {1, 256}, {10, 256}, {40, 256}, {200, 256}}) {
+    std::vector<std::unique_ptr<AgentState>> starts;
+    std::vector<const AgentState*> views;
+    Config cf = report_preset();
+    cf.batch_size = batch;
+    for (int i = 0; i < k; ++i) {
+      cf.seed = static_cast<std::uint64_t>(i + 1);
+      starts.push_back(initial_state(cf, 3, 1, torch::kCPU));
+      views.push_back(starts.back().get());
+    }
+    device_memory_peak(device);  // resets the peak
+    BatchedDDPG agents(views, device);
+    Rng rng(2);
+    for (int i = 0; i < k; ++i) {
+      float* rows = agents.minibatch(i);
+      for (std::int64_t j = 0; j < batch * agents.batch_row_size(); ++j) rows[j] = static_cast<float>(rng.uniform(-1, 1));
+    }
+    const std::vector<bool> all(static_cast<std::size_t>(k), true);
+    const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
+    rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
+                    fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / k, agents.graph_status())});
+    if (const std::int64_t peak = device_memory_peak(device); peak >= 0)
+      rows.push_back({fmt::format("device memory of {} agents, batch {}", k, batch), peak / 1e6, "MB",
+                      fmt::format("peak allocated; BatchedDDPG::device_bytes estimates {:.1f} MB",
+                                  BatchedDDPG::device_bytes(cf, 3, 1, k) / 1e6)});
+  }
+}
+
+// Whole training runs on Pendulum, the report preset and batch 64.
+void end_to_end_rows(const BenchOptions& o, const Path& path, const torch::Device& device, std::vector<BenchRow>& rows) {
+  if (o.end_to_end) {
+    Config e = report_preset();
+    e.episodes = o.end_to_end_episodes;
+    e.test_episodes = 0;
+    e.threads = o.threads;
+    e.device = o.device;
+    e.engine = path.engine;
+    for (int batch : {256, 64}) {
+      e.batch_size = batch;
+      const TrainResult r = train_in_scratch_dir(e);
+      rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
+                      r.steps_per_second, "steps/s",
+                      fmt::format("256-64 nets, batch {}, {} episodes after warm-up, 1 update per step; {}", batch,
+                                  e.episodes, path_note(path, device))});
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
+  configure_runtime(o.threads);
+  const torch::Device device = resolve_device(o.device);
+  if (!o.train_env.empty()) return task_training_rows(o);
+  std::vector<BenchRow> rows;
+  env_rows(o, rows);
   std::vector<Path> paths{{"reference", ""}};
   if (choose_update(report_preset(), device).path == UpdatePath::kCpuEngine)
     paths = {{"auto", ""}, {"reference", ", reference"}};
-  auto path_note = [&](const Path& p) {
-    return std::string(p.engine == "auto" ? "CPU engine" : device.is_cpu() ? "reference" : "reference on " + device.str());
-  };
-
-  Config c = report_preset();
   for (const Path& path : paths) {
-    c.engine = path.engine;
     torch::manual_seed(0);
-    for (int batch : {64, 256}) {
-      c.batch_size = batch;
-      c.device = device.str();
-      const std::unique_ptr<Update> agent = make_update({c}, 3, 1, device, /*group=*/false);
-      ReplayBuffer replay(c.buffer_size, 3, 1);
-      Rng rng(1);
-      std::vector<float> s(3), a(1);
-      for (int i = 0; i < c.buffer_size; ++i) {
-        for (auto& x : s) x = static_cast<float>(rng.uniform(-1, 1));
-        a[0] = static_cast<float>(rng.uniform(-1, 1));
-        replay.add(s.data(), a.data(), rng.uniform(-16, 0), s.data(), false);
-      }
-      const auto update = [&] {
-        replay.sample_rows(batch, rng, agent->minibatch(0));
-        agent->update({true});
-      };
-      // Enough updates first that Adam's moments reach their steady (subnormal-prone) values.
-      for (int i = 0; i < 200; ++i) update();
-      const double t = time_per_call(o.seconds, update, device);
-      rows.push_back({fmt::format("update, batch {}{}", batch, path.suffix), t * 1e3, "ms",
-                      "sample + critic + actor + soft updates; " + path_note(path)});
-      if (batch != 256) continue;
-      rows.push_back({"ATen calls per update" + path.suffix, aten_calls_per_call(update), "calls",
-                      "recorded operator calls, nested ones included, sampling included"});
-      if (&path == &paths.front()) {
-        const double ts = time_per_call(o.seconds / 4, [&] { replay.sample_rows(batch, rng, agent->minibatch(0)); },
-                                        device);
-        rows.push_back({"replay sample, batch 256", ts * 1e6, "us", "indices + row copies"});
-      }
-      std::vector<float> mu(1);
-      const double ta = time_per_call(o.seconds / 4, [&] { agent->act(s.data(), mu.data()); }, device);
-      rows.push_back({"actor forward, 1 observation" + path.suffix, ta * 1e6, "us",
-                      "Update::act; " + path_note(path)});
-    }
-
-    // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay.
-    if (&path == &paths.front() && (device.is_cuda() || o.batched)) {
-      for (auto [k, batch] : std::vector<std::pair<int, int>>{{1, 64}, {1, 256}, {10, 256}, {40, 256}, {200, 256}}) {
-        std::vector<std::unique_ptr<AgentState>> starts;
-        std::vector<const AgentState*> views;
-        Config cf = report_preset();
-        cf.batch_size = batch;
-        for (int i = 0; i < k; ++i) {
-          cf.seed = static_cast<std::uint64_t>(i + 1);
-          starts.push_back(initial_state(cf, 3, 1, torch::kCPU));
-          views.push_back(starts.back().get());
-        }
-        device_memory_peak(device);  // resets the peak
-        BatchedDDPG agents(views, device);
-        Rng rng(2);
-        for (int i = 0; i < k; ++i) {
-          float* rows = agents.minibatch(i);
-          for (std::int64_t j = 0; j < batch * agents.batch_row_size(); ++j) rows[j] = static_cast<float>(rng.uniform(-1, 1));
-        }
-        const std::vector<bool> all(static_cast<std::size_t>(k), true);
-        const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
-        rows.push_back({fmt::format("update of {} agents, batch {}", k, batch), t * 1e3, "ms",
-                        fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / k, agents.graph_status())});
-        if (const std::int64_t peak = device_memory_peak(device); peak >= 0)
-          rows.push_back({fmt::format("device memory of {} agents, batch {}", k, batch), peak / 1e6, "MB",
-                          fmt::format("peak allocated; BatchedDDPG::device_bytes estimates {:.1f} MB",
-                                      BatchedDDPG::device_bytes(cf, 3, 1, k) / 1e6)});
-      }
-    }
-
-    if (o.end_to_end) {
-      Config e = report_preset();
-      e.episodes = o.end_to_end_episodes;
-      e.test_episodes = 0;
-      e.threads = o.threads;
-      e.device = o.device;
-      e.engine = path.engine;
-      for (int batch : {256, 64}) {
-        e.batch_size = batch;
-        const TrainResult r = train_in_scratch_dir(e);
-        rows.push_back({fmt::format("train Pendulum-v1, {}{}", batch == 256 ? "report preset" : "batch 64", path.suffix),
-                        r.steps_per_second, "steps/s",
-                        fmt::format("256-64 nets, batch {}, {} episodes after warm-up, 1 update per step; {}", batch,
-                                    e.episodes, path_note(path))});
-      }
-    }
+    update_rows(o, device, path, &path == &paths.front(), rows);
+    if (&path == &paths.front() && (device.is_cuda() || o.batched)) batched_rows(o, device, rows);
+    end_to_end_rows(o, path, device, rows);
   }
   return rows;
 }

@@ -14,7 +14,9 @@ ProbeStats probe_critic(const AgentState& agent, const std::vector<float>& rows)
   const auto n = static_cast<std::int64_t>(rows.size()) / width;
   if (n == 0) return {};
   torch::NoGradGuard no_grad;
-  const auto all = torch::from_blob(const_cast<float*>(rows.data()), {n, width}, torch::kFloat32).to(agent.device());
+  auto host = torch::empty({n, width});
+  std::copy(rows.begin(), rows.end(), host.data_ptr<float>());
+  const auto all = host.to(agent.device());
   const auto s = all.narrow(1, 0, obs), a = all.narrow(1, obs, act), r = all.narrow(1, obs + act, 1);
   const auto s2 = all.narrow(1, obs + act + 1, obs), terminal = all.narrow(1, 2 * obs + act + 1, 1);
   // The modules are shared handles: acting in eval mode (batch norm's running statistics), then back.

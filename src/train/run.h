@@ -13,7 +13,7 @@
 #include "ddpg/base/config.h"
 #include "ddpg/envs/env.h"
 #include "ddpg/policy/policy.h"
-#include "ddpg/train/action_map.h"
+#include "ddpg/policy/action_map.h"
 #include "ddpg/train/exploration.h"
 #include "ddpg/train/run_directory.h"
 #include "ddpg/train/trainer.h"

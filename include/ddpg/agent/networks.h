@@ -19,11 +19,11 @@
 #include <torch/nn/modules/batchnorm.h>
 #include <torch/nn/modules/linear.h>
 
+#include "ddpg/agent/update_math.h"
+
 namespace ddpg {
 
 struct Config;
-
-enum class Activation { kNone, kRelu, kTanh };
 
 // A feed-forward network of dense layers: layer l computes act(W_l x_l + b_l).
 struct NetworkSpec {

@@ -43,7 +43,7 @@ class ReferenceUpdate final : public Update {
   std::unique_ptr<torch::optim::Adam> actor_optimizer_, critic_optimizer_;
   std::uint64_t seen_version_;
   MinibatchRows rows_;
-  torch::Tensor act_input_;  // acting on a device: the observation's reused home there
+  torch::Tensor act_host_, act_input_;  // the observation's reused homes, on the host and on the device
 };
 
 }  // namespace ddpg

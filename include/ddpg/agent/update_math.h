@@ -10,9 +10,11 @@
 
 #include <torch/types.h>
 
-#include "ddpg/agent/networks.h"
 
 namespace ddpg {
+
+// A layer's activation (networks.h): the hidden layers' ReLU, the actor's output tanh, the critic's none.
+enum class Activation { kNone, kRelu, kTanh };
 
 // The critic's regression target: y = r + gamma * Q'(s', mu'(s')), times (1 - terminated) when
 // masking true terminals. The report's code never masks (mask_terminals = false).
@@ -47,7 +49,8 @@ inline float relu_grad(float d, float h) { return h > 0.0f ? d : 0.0f; }
 inline float tanh_grad(float d, float h) { return d * (1.0f - h * h); }
 
 // The soft update of one target value: theta' <- tau theta + (1 - tau) theta', written as the
-// engine computes it (`keep` = 1 - tau). networks.h's soft_update() is the same for modules.
+// engine computes it (`keep` = 1 - tau). networks.h's soft_update() is the same for modules, and the
+// batched agent's lerp the same per agent.
 inline float soft_update(float target, float source, float keep, float tau) { return keep * target + tau * source; }
 
 }  // namespace ddpg

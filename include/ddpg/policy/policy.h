@@ -14,7 +14,7 @@
 
 #include <torch/script.h>
 
-#include "ddpg/train/action_map.h"
+#include "ddpg/policy/action_map.h"
 #include "ddpg/agent/networks.h"
 
 namespace ddpg {

@@ -54,6 +54,11 @@ Plan plan_study(const Study& study, const fs::path& out, const StudyOptions& opt
 // after options.check_group_fits has passed every group (nothing is written for a group too large).
 void materialize(const Study& study, const Plan& plan, const fs::path& out, const StudyOptions& options);
 
+// Which device each batched group trains on, a line each ("" without groups): from a plan (its start)
+// and from a study directory's group files (`ddpg study status`).
+std::string group_assignment(const Plan& plan);
+std::string group_assignment(const fs::path& out);
+
 // An upper bound of the env steps a run of this config takes: its step budget, or its episodes at
 // the env's time limit (the env registry's spec; no env is built).
 long long expected_steps(const Config& config);

@@ -1,4 +1,4 @@
-#include "ddpg/train/action_map.h"
+#include "ddpg/policy/action_map.h"
 
 #include <algorithm>
 
