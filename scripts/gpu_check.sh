@@ -26,7 +26,7 @@ stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 
 mkdir -p .deps/openblas/lib
 [ -e .deps/openblas/lib/libopenblas.so.0 ] || tar -xJf .deps/openblas/openblas-libs.tar.xz -C .deps/openblas/lib
-export LD_LIBRARY_PATH="$PWD/.deps/openblas/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+export LD_LIBRARY_PATH="$PWD/.deps/openblas/lib:$PWD/.deps/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 # The staged OpenBLAS 0.3.21 did not know the GPU host's Xeon ("Intel(R) Xeon(R) Processor", 2026-12-22) and
 # fell back to its Prescott (SSE3) kernels for the host side; name the kernel from the CPU's flags instead.
 if [ -z "${OPENBLAS_CORETYPE:-}" ]; then
@@ -43,6 +43,7 @@ if want build; then
   grep -m1 "model name" /proc/cpuinfo; grep -o -m1 "avx512f" /proc/cpuinfo || echo "no avx512f"
   prefix=$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')
   cmake -S . -B build-cuda -G Ninja -DCMAKE_PREFIX_PATH="$prefix" -DDDPG_PYTHON="$(command -v python3)" \
+    -Dmujoco_DIR="$PWD/.deps/mujoco/lib/cmake/mujoco" \
     2>&1 | grep -E "ddpg:|Error|error|Warning" || true
   time cmake --build build-cuda -j 16 -- -k 0 > "$OUT/build.log" 2>&1
   grep -E "error|FAILED|warning: " "$OUT/build.log" | head -40

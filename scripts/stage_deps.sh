@@ -8,6 +8,9 @@
 #                     (find_package(OpenBLAS)), and its shared libraries with
 #                     libgfortran as openblas-libs.tar.xz (36 MB unpacked, 4.5 MB so);
 #                     scripts/gpu_check.sh unpacks them into openblas/lib.
+#   mujoco/           Debian's MuJoCo 2.2.2 for the MuJoCo tasks: its headers, libmujoco and what it links
+#                     (libccd, liblodepng, libqhull_r, libtinyxml2), and a CMake package
+#                     (find_package(mujoco): mujoco::mujoco)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rm -rf .deps && mkdir -p .deps/include .deps/openblas/include .deps/openblas/lib/cmake/openblas
@@ -29,5 +32,22 @@ get_filename_component(_openblas_root "\${CMAKE_CURRENT_LIST_DIR}/../../.." ABSO
 set(OpenBLAS_VERSION "$version")
 set(OpenBLAS_INCLUDE_DIRS "\${_openblas_root}/include")
 set(OpenBLAS_LIBRARIES "\${_openblas_root}/lib/libopenblas.so.0")
+EOF
+mkdir -p .deps/mujoco/include .deps/mujoco/lib/cmake/mujoco
+cp -r /usr/include/mujoco .deps/mujoco/include/
+for l in libmujoco.so.2.2.2 libccd.so.2 liblodepng.so.0 libqhull_r.so.8.0 libtinyxml2.so.9; do
+  cp "$(readlink -f /usr/lib/x86_64-linux-gnu/$l)" ".deps/mujoco/lib/$l"
+done
+cat > .deps/mujoco/lib/cmake/mujoco/mujocoConfig.cmake <<'EOF'
+# Debian's MuJoCo 2.2.2, staged by scripts/stage_deps.sh: the library and the headers of its C API.
+get_filename_component(_mujoco_root "${CMAKE_CURRENT_LIST_DIR}/../../.." ABSOLUTE)
+set(mujoco_VERSION "2.2.2")
+if(NOT TARGET mujoco::mujoco)
+  add_library(mujoco::mujoco SHARED IMPORTED)
+  set_target_properties(mujoco::mujoco PROPERTIES
+    IMPORTED_LOCATION "${_mujoco_root}/lib/libmujoco.so.2.2.2"
+    IMPORTED_SONAME "libmujoco.so.2.2.2"
+    INTERFACE_INCLUDE_DIRECTORIES "${_mujoco_root}/include")
+endif()
 EOF
 du -sh .deps
