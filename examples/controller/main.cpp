@@ -6,8 +6,8 @@
 #include <iostream>
 
 #include <ddpg/envs/registry.h>
-#include <ddpg/errors.h>
-#include <ddpg/policy.h>
+#include <ddpg/base/errors.h>
+#include <ddpg/policy/policy.h>
 
 int main(int argc, char** argv) {
   if (argc < 2) {
