@@ -127,6 +127,7 @@ add_library(ddpg_core SHARED
   src/train/exploration.cpp
   src/policy/action_map.cpp
   src/train/agents.cpp
+  src/train/worker_pool.cpp
   src/train/run.cpp
   src/train/run_checkpoint.cpp
   src/train/trainer.cpp

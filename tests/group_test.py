@@ -75,6 +75,28 @@ class Group(unittest.TestCase):
                 for n in names:
                     self.assertEqual(za.read(n), zb.read(n), n)
 
+    def test_a_mujoco_group_trains_each_run_as_it_trains_alone(self):
+        # CleanRL's preset on HalfCheetah as a group of 3: its step budget ending mid-episode, the random
+        # warm-up steps, the delayed actor and sampling with replacement; each seed the bytes it trains
+        # alone, and the same with its envs stepped side by side on three workers (threads = 3).
+        if "HalfCheetah-v4" not in harness.ddpg("env", "list", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo")
+        run = ["--env", "HalfCheetah-v4", "--preset", "cleanrl", "--set", "total_timesteps=1500", "--set",
+               "warmup_steps=1000", "--set", "test_every=1", "--set", "test_episodes=1", "--set", "checkpoint_every=0"]
+        group, workers, alone = harness.tmp("cheetah-group"), harness.tmp("cheetah-workers"), harness.tmp("cheetah-alone")
+        harness.ddpg("train", "--seeds", "1-3", *run, "--out", group, check=True)
+        harness.ddpg("train", "--seeds", "1-3", *run, "--set", "threads=3", "--out", workers, check=True)
+        harness.ddpg("train", "--seeds", "2", *run, "--out", alone, check=True)
+        with open(os.path.join(alone, "seed2", "summary.json")) as f:
+            self.assertIn('"total_steps": 1500', f.read())
+        same_run(self, os.path.join(group, "seed2"), os.path.join(alone, "seed2"))
+        for seed in (1, 2, 3):
+            a, b = os.path.join(group, f"seed{seed}"), os.path.join(workers, f"seed{seed}")
+            self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                             rows_without_wall(os.path.join(b, "episodes.csv")))
+            for name in ["eval.csv", "agent.pt"]:
+                self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
+
     def test_a_finished_group_resumes_to_nothing(self):
         r = harness.ddpg("train", "--resume", self.alone, check=True)
         self.assertIn("done: 1 runs", r.stdout)

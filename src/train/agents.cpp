@@ -37,14 +37,22 @@ void Agents::act(const std::vector<int>& who, const std::vector<const float*>& s
   for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
 }
 
-void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor) {
+void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor,
+                    WorkerPool& pool) {
   std::fill(updating_.begin(), updating_.end(), false);
   std::fill(actor_updating_.begin(), actor_updating_.end(), false);
+  rows_.assign(updating_.size(), nullptr);
+  draws_.assign(updating_.size(), nullptr);
   for (std::size_t i = 0; i < who.size(); ++i) {
-    replay(who[i]).sample_rows(batch_size_, *sampling[i], update_->minibatch(who[i]));
-    updating_[static_cast<std::size_t>(who[i])] = true;
-    actor_updating_[static_cast<std::size_t>(who[i])] = actor[i];
+    const auto k = static_cast<std::size_t>(who[i]);
+    updating_[k] = true;
+    actor_updating_[k] = actor[i];
+    rows_[k] = update_->minibatch(who[i]);  // here: it may wait for the device to release the memory
+    draws_[k] = sampling[i];
   }
+  pool.for_each(who, [this](int k) {
+    replay(k).sample_rows(batch_size_, *draws_[static_cast<std::size_t>(k)], rows_[static_cast<std::size_t>(k)]);
+  });
   update_->update(updating_, actor_updating_);
 }
 

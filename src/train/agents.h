@@ -12,6 +12,7 @@
 #include "ddpg/train/checkpoint.h"
 #include "ddpg/train/replay_buffer.h"
 #include "ddpg/train/trainer.h"
+#include "worker_pool.h"
 
 namespace ddpg {
 
@@ -24,8 +25,10 @@ class Agents {
   void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu);
   ReplayBuffer& replay(int k) { return *replays_[static_cast<std::size_t>(k)]; }
   // One update of each agent k in `who`, on a minibatch its sampling generator draws from its replay
-  // memory; its actor and targets too where `actor` says so (policy_frequency).
-  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor);
+  // memory (the draws side by side on the pool's workers); its actor and targets too where `actor`
+  // says so (policy_frequency).
+  void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor,
+              WorkerPool& pool);
   UpdateStats take_update_stats(int k) { return update_->take_update_stats(k); }
   // Run k's agent as it is now: its test policy and its final files.
   const AgentState& agent(int k) { return update_->agent(k); }
@@ -40,6 +43,8 @@ class Agents {
   std::unique_ptr<AgentState> loading_;  // a checkpoint's agent, on its way in
   std::vector<float> obs_rows_, mu_rows_;
   std::vector<bool> updating_, actor_updating_;
+  std::vector<float*> rows_;   // each updating agent's minibatch memory
+  std::vector<Rng*> draws_;    // and its sampling generator, by agent
 };
 
 // The agents of `configs` on `device`, with the env's shapes.

@@ -26,9 +26,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-void synchronize(const torch::Device& device) {
-  if (device.is_cuda()) torch::cuda::synchronize();
-}
+void synchronize(const torch::Device& device) { synchronize_device(device); }
 
 // Runs fn in rounds until `seconds` have passed; returns seconds per call.
 // Device work is waited for before each clock read.

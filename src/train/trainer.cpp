@@ -1,6 +1,7 @@
 #include "ddpg/train/trainer.h"
 
 #include <atomic>
+#include <chrono>
 #include <exception>
 #include <filesystem>
 #include <thread>
@@ -8,6 +9,7 @@
 #include "ddpg/base/errors.h"
 #include "ddpg/train/build_info.h"
 #include "loop.h"
+#include "worker_pool.h"
 
 namespace ddpg {
 namespace {
@@ -46,86 +48,165 @@ void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<in
     if (e) std::rethrow_exception(e);
 }
 
-// Threads for a group's tests: the run's own `threads` on the CPU; on a GPU the host's cores, which
-// are otherwise idle there (a group's serial tests took most of its time on an H100 host, BENCHMARKS.md).
-int test_threads(const Config& c, const torch::Device& device) {
+// Workers for a group's per-run work (its env steps, minibatch draws and tests): the run's own `threads`
+// on the CPU; on a GPU the host's cores, which are otherwise idle there (a group's serial tests took most
+// of its time on an H100 host, BENCHMARKS.md).
+int group_workers(const Config& c, const torch::Device& device) {
   if (device.is_cpu()) return c.threads;
   return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
 }
 
+// Algorithm 1 for every run of a group at once: each step, the runs act (their agents' mu together),
+// step their own envs (side by side, each on its own worker), store, and the agents that are past their
+// warm-up update together. Runs marked `done` (finished with their final files) are left alone.
+class GroupLoop {
+ public:
+  GroupLoop(std::vector<std::unique_ptr<Run>>& runs, Agents& agents, const std::string& device,
+            const TrainOptions& options)
+      : runs_(runs),
+        agents_(agents),
+        device_(device),
+        options_(options),
+        workers_(runs.empty() ? 1 : group_workers(runs.front()->config(), torch::Device(device))),
+        pool_(workers_),
+        results_(runs.size()),
+        stepped_(runs.size()) {}
+
+  std::vector<TrainResult> run(const std::vector<bool>& done);
+
+ private:
+  Run& run_of(int k) { return *runs_[static_cast<std::size_t>(k)]; }
+  void finish(int k);
+  void act();
+  void step_envs();
+  void update();
+  void end_steps();
+  void end_episodes();
+  bool stopped();
+  // The seconds since `t`, added to `into` (after the device finished, when the times ask for that).
+  void time(double LoopTimes::*into, std::chrono::steady_clock::time_point& t);
+
+  std::vector<std::unique_ptr<Run>>& runs_;
+  Agents& agents_;
+  const std::string device_;
+  const TrainOptions& options_;
+  const int workers_;
+  WorkerPool pool_;
+  std::vector<TrainResult> results_;
+  std::vector<StepResult> stepped_;
+  std::vector<int> active_, acting_, updating_;
+  std::vector<const float*> s_;
+  std::vector<float*> mu_;
+  std::vector<Rng*> sampling_;
+  std::vector<bool> actor_updating_;
+};
+
+void GroupLoop::time(double LoopTimes::*into, std::chrono::steady_clock::time_point& t) {
+  if (!options_.times) return;
+  if (options_.times->synchronize) synchronize_device(torch::Device(device_));
+  const auto now = std::chrono::steady_clock::now();
+  options_.times->*into += std::chrono::duration<double>(now - t).count();
+  t = now;
+}
+
+void GroupLoop::finish(int k) {
+  results_[static_cast<std::size_t>(k)] = run_of(k).finish(agents_, device_);
+  if (options_.observer.on_run_finished) options_.observer.on_run_finished(k, results_[static_cast<std::size_t>(k)]);
+}
+
+// Select a_t = mu(s_t) + eps_k N_t: mu of every run past its warm-up, together.
+void GroupLoop::act() {
+  acting_.clear(), s_.clear(), mu_.clear();
+  for (int k : active_) {
+    Run& run = run_of(k);
+    run.begin_episode_if_needed();
+    if (run.warming_up()) continue;
+    acting_.push_back(k);
+    s_.push_back(run.observation());
+    mu_.push_back(run.mu());
+  }
+  if (!acting_.empty()) agents_.act(acting_, s_, mu_);
+}
+
+// Execute a_t, observe r_t and s_{t+1}, store the transition: each run in its own env, side by side.
+void GroupLoop::step_envs() {
+  pool_.for_each(active_, [this](int k) { stepped_[static_cast<std::size_t>(k)] = run_of(k).step(agents_.replay(k)); });
+  if (options_.times) options_.times->env_steps += static_cast<long long>(active_.size());
+}
+
+// Sample a minibatch for each run that updates now; update critics, actors and targets.
+void GroupLoop::update() {
+  updating_.clear(), sampling_.clear(), actor_updating_.clear();
+  for (int k : active_) {
+    Run& run = run_of(k);
+    if (!run.updates_now(agents_.replay(k))) continue;
+    updating_.push_back(k);
+    sampling_.push_back(&run.sampling_rng());
+    actor_updating_.push_back(run.actor_updates_now());
+  }
+  if (!updating_.empty()) agents_.update(updating_, sampling_, actor_updating_, pool_);
+}
+
+void GroupLoop::end_steps() {
+  for (int k : active_) run_of(k).after_step(stepped_[static_cast<std::size_t>(k)], agents_);
+}
+
+// Checkpoint where an episode's end asks for it, and finish the runs that are done.
+void GroupLoop::end_episodes() {
+  std::vector<int> still;
+  for (int k : active_) {
+    Run& run = run_of(k);
+    run.end_pending(agents_, options_.observer);
+    if (run.complete()) finish(k);
+    else still.push_back(k);
+  }
+  active_.swap(still);
+}
+
+// On a stop signal: a checkpoint of every unfinished run.
+bool GroupLoop::stopped() {
+  if (!options_.stop_signal || options_.stop_signal->load() == 0) return false;
+  for (int k : active_) {
+    run_of(k).save_checkpoint(agents_);
+    results_[static_cast<std::size_t>(k)] = run_of(k).stopped_result(options_.stop_signal->load());
+  }
+  return true;
+}
+
+std::vector<TrainResult> GroupLoop::run(const std::vector<bool>& done) {
+  for (std::size_t k = 0; k < runs_.size(); ++k) {
+    if (done[k]) continue;
+    runs_[k]->start_session();
+    // A run that stopped after its last checkpoint but before its final files writes them now.
+    if (runs_[k]->complete()) finish(static_cast<int>(k));
+    else active_.push_back(static_cast<int>(k));
+  }
+  auto t = std::chrono::steady_clock::now();
+  while (!active_.empty()) {
+    act();
+    time(&LoopTimes::act, t);
+    step_envs();
+    time(&LoopTimes::env, t);
+    update();
+    time(&LoopTimes::update, t);
+    end_steps();
+    time(&LoopTimes::bookkeeping, t);
+    // Test mu without noise where an episode's end asks for it, the runs' tests side by side
+    run_due_tests(runs_, active_, agents_, options_.observer, workers_);
+    time(&LoopTimes::tests, t);
+    end_episodes();
+    time(&LoopTimes::checkpoints, t);
+    if (options_.times) ++options_.times->steps;
+    if (stopped()) break;
+  }
+  return results_;
+}
+
 }  // namespace
 
-// Algorithm 1 for every run of a group at once: each step, the runs act (their
-// agents' mu together), step their own envs, store, and the agents that are
-// past their warm-up update together.
-// Runs marked `done` (finished with their final files) are left alone.
 std::vector<TrainResult> run_group(std::vector<std::unique_ptr<Run>>& runs, Agents& agents, const std::string& device,
                                    const std::vector<bool>& done, const TrainOptions& options) {
-  std::vector<TrainResult> results(runs.size());
-  const int workers = runs.empty() ? 1 : test_threads(runs.front()->config(), torch::Device(device));
-  std::vector<int> active, acting, updating;
-  auto finish = [&](int k) {
-    results[static_cast<std::size_t>(k)] = runs[static_cast<std::size_t>(k)]->finish(agents, device);
-    if (options.observer.on_run_finished) options.observer.on_run_finished(k, results[static_cast<std::size_t>(k)]);
-  };
-  for (std::size_t k = 0; k < runs.size(); ++k) {
-    if (done[k]) continue;
-    runs[k]->start_session();
-    // A run that stopped after its last checkpoint but before its final files writes them now.
-    if (runs[k]->complete()) finish(static_cast<int>(k));
-    else active.push_back(static_cast<int>(k));
-  }
-  std::vector<const float*> s;
-  std::vector<float*> mu;
-  std::vector<Rng*> sampling;
-  std::vector<StepResult> stepped(runs.size());
-  std::vector<bool> actor_updating;
-  while (!active.empty()) {
-    // Select a_t = mu(s_t) + eps_k N_t: mu of every run past its warm-up, together
-    acting.clear(), s.clear(), mu.clear();
-    for (int k : active) {
-      Run& run = *runs[static_cast<std::size_t>(k)];
-      run.begin_episode_if_needed();
-      if (run.warming_up()) continue;
-      acting.push_back(k);
-      s.push_back(run.observation());
-      mu.push_back(run.mu());
-    }
-    if (!acting.empty()) agents.act(acting, s, mu);
-    // Execute a_t, observe r_t and s_{t+1}, store the transition: each run in its own env
-    updating.clear(), sampling.clear(), actor_updating.clear();
-    for (int k : active) {
-      Run& run = *runs[static_cast<std::size_t>(k)];
-      stepped[static_cast<std::size_t>(k)] = run.step(agents.replay(k));
-      if (run.updates_now(agents.replay(k))) {
-        updating.push_back(k);
-        sampling.push_back(&run.sampling_rng());
-        actor_updating.push_back(run.actor_updates_now());
-      }
-    }
-    // Sample a minibatch for each; update critics, actors and targets
-    if (!updating.empty()) agents.update(updating, sampling, actor_updating);
-    for (int k : active) runs[static_cast<std::size_t>(k)]->after_step(stepped[static_cast<std::size_t>(k)], agents);
-    // Test mu without noise where an episode's end asks for it; then checkpoint, and finish the runs done
-    run_due_tests(runs, active, agents, options.observer, workers);
-    std::vector<int> still;
-    for (int k : active) {
-      Run& run = *runs[static_cast<std::size_t>(k)];
-      run.end_pending(agents, options.observer);
-      if (run.complete()) finish(k);
-      else still.push_back(k);
-    }
-    active.swap(still);
-
-    if (options.stop_signal && options.stop_signal->load() != 0) {
-      for (int k : active) {
-        runs[static_cast<std::size_t>(k)]->save_checkpoint(agents);
-        results[static_cast<std::size_t>(k)] = runs[static_cast<std::size_t>(k)]->stopped_result(options.stop_signal->load());
-      }
-      break;
-    }
-  }
-  return results;
+  return GroupLoop(runs, agents, device, options).run(done);
 }
 
 void warn_skipped(const TrainObserver& observer, int run, const CheckpointSearch& found) {

@@ -51,11 +51,22 @@ struct TrainObserver {
 // "ddpg: warning: ..." on stderr. Sets on_resume and on_warning; `warnings_only` leaves on_resume empty.
 void print_resume_messages(TrainObserver& observer, bool warnings_only = false);
 
+// Where a training process's time went, summed over its loop's steps (`ddpg bench --group`): each
+// step acts, steps the envs, updates, then does the bookkeeping (records, episode ends), the due tests
+// and the checkpoints. With `synchronize`, each phase waits for the device before its clock stops, so
+// that a CUDA update is counted as the update's and not as the next phase's.
+struct LoopTimes {
+  bool synchronize = false;
+  long long steps = 0, env_steps = 0;  // loop steps, and env steps over the runs
+  double act = 0, env = 0, update = 0, bookkeeping = 0, tests = 0, checkpoints = 0;  // seconds
+};
+
 struct TrainOptions {
   // Set (by a signal handler) to a signal number: finish the current step,
   // write a checkpoint of every unfinished run, close the files and return.
   const std::atomic<int>* stop_signal = nullptr;
   TrainObserver observer;
+  LoopTimes* times = nullptr;  // where the loop's time went, when asked
 };
 
 // A new run into an empty or missing directory.
