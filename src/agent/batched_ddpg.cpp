@@ -117,8 +117,12 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
                                       sum_q_};
   };
   const auto warn = graphs.warn;
-  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(); }, update_state, graphs.api(),
+  update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(true); }, update_state, graphs.api(),
                                                [warn](const std::string& m) { warn("the update: " + m); });
+  // policy_frequency > 1: on the steps where no agent's actor steps, the actor's half of the
+  // update changes nothing (its Adam step is masked off, its tau is 0), so it is left out.
+  critic_call_ = std::make_unique<GraphedCall>([this] { update_on_device(false); }, update_state, graphs.api(),
+                                               [warn](const std::string& m) { warn("the critic's update: " + m); });
   act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); },
                                             [this] { return std::vector<torch::Tensor>{actions_out_}; }, graphs.api(),
                                             [warn](const std::string& m) { warn("acting: " + m); });
@@ -160,7 +164,9 @@ std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::i
 bool BatchedDDPG::update_captured() const { return update_call_->captured(); }
 
 std::string BatchedDDPG::graph_status() const {
-  return "update " + update_call_->status() + "; acting " + act_call_->status();
+  std::string s = "update " + update_call_->status();
+  if (critic_calls_ > 0) s += "; critic-only update " + critic_call_->status();
+  return s + "; acting " + act_call_->status();
 }
 
 BatchedDDPG::Net BatchedDDPG::make_net(const NetworkSpec& spec, bool trained) const {
@@ -240,22 +246,30 @@ void BatchedDDPG::update(const std::vector<bool>& updating, const std::vector<bo
   inputs_copied_->wait();
   auto* u = updating_host_.data_ptr<bool>();
   auto* ua = actor_updating_host_.data_ptr<bool>();
+  bool any_actor = false;
   for (std::int64_t k = 0; k < k_; ++k) {
     const auto i = static_cast<std::size_t>(k);
     u[k] = updating[i];
     ua[k] = u[k] && (actor_updating.empty() || actor_updating[i]);
     counts_[i] += u[k];
     actor_counts_[i] += ua[k];
+    any_actor = any_actor || ua[k];
   }
   batch_.copy_(batch_host_, /*non_blocking=*/true);
   updating_.copy_(updating_host_, /*non_blocking=*/true);
   actor_updating_.copy_(actor_updating_host_, /*non_blocking=*/true);
   inputs_copied_->record();
-  (*update_call_)();
+  if (any_actor) {
+    (*update_call_)();
+  } else {
+    ++critic_calls_;
+    (*critic_call_)();
+  }
 }
 
 // DDPG::update's steps for every agent at once; agents whose updating_ is false keep their state.
-void BatchedDDPG::update_on_device() {
+// Without with_actor, the critic's step only: no agent's actor steps this time (policy_frequency).
+void BatchedDDPG::update_on_device(bool with_actor) {
   const auto s = batch_.narrow(2, 0, obs_), a = batch_.narrow(2, obs_, act_), r = batch_.narrow(2, obs_ + act_, 1);
   const auto s2 = batch_.narrow(2, obs_ + act_ + 1, obs_), terminal = batch_.narrow(2, 2 * obs_ + act_ + 1, 1);
   // Set y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1}))
@@ -272,6 +286,14 @@ void BatchedDDPG::update_on_device() {
   critic_loss.sum().backward();  // the sum's gradient for agent k is that of agent k's own loss
   masked_adam(critic_.flat, critic_.grad, critic_.exp_avg, critic_.exp_avg_sq, critic_.step, updating_,
               critic_.agent_of, critic_.lr, critic_.options);
+  {
+    torch::NoGradGuard no_grad;
+    const auto zero = torch::zeros({}, critic_loss.options());
+    sum_critic_loss_.add_(torch::where(updating_, critic_loss.detach(), zero));
+    sum_q_.add_(torch::where(updating_, q.detach().mean({1, 2}), zero));
+  }
+  // Where no actor steps, its Adam step would be masked off and its tau would be 0: nothing would change.
+  if (!with_actor) return;
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s)) against the
   // just-updated critic. The critic's weights need no gradient here (the reference's next zero_grad discards it).
@@ -291,12 +313,7 @@ void BatchedDDPG::update_on_device() {
   const auto rate = actor_updating_.to(torch::kFloat32) * tau_;
   actor_target_.flat.lerp_(actor_.flat, rate.index_select(0, actor_.agent_of));
   critic_target_.flat.lerp_(critic_.flat, rate.index_select(0, critic_.agent_of));
-
-  const auto zero = torch::zeros({}, critic_loss.options());
-  const auto& on = updating_;
-  sum_critic_loss_.add_(torch::where(on, critic_loss.detach(), zero));
-  sum_actor_loss_.add_(torch::where(actor_updating_, actor_loss.detach(), zero));
-  sum_q_.add_(torch::where(on, q.detach().mean({1, 2}), zero));
+  sum_actor_loss_.add_(torch::where(actor_updating_, actor_loss.detach(), torch::zeros({}, actor_loss.options())));
 }
 
 UpdateStats BatchedDDPG::take_update_stats(std::int64_t k) {

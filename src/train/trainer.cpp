@@ -50,10 +50,10 @@ void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<in
 
 // Workers for a group's per-run work (its env steps, minibatch draws and tests): the run's own `threads`
 // on the CPU; on a GPU the host's cores, which are otherwise idle there (a group's serial tests took most
-// of its time on an H100 host, BENCHMARKS.md).
-int group_workers(const Config& c, const torch::Device& device) {
-  if (device.is_cpu()) return c.threads;
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+// of its time on an H100 host, BENCHMARKS.md). No more workers than runs: the others would only wake.
+int group_workers(const Config& c, const torch::Device& device, std::size_t runs) {
+  const int cores = device.is_cpu() ? c.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  return std::max(1, std::min(cores, static_cast<int>(runs)));
 }
 
 // Algorithm 1 for every run of a group at once: each step, the runs act (their agents' mu together),
@@ -67,7 +67,7 @@ class GroupLoop {
         agents_(agents),
         device_(device),
         options_(options),
-        workers_(runs.empty() ? 1 : group_workers(runs.front()->config(), torch::Device(device))),
+        workers_(runs.empty() ? 1 : group_workers(runs.front()->config(), torch::Device(device), runs.size())),
         pool_(workers_),
         results_(runs.size()),
         stepped_(runs.size()) {}

@@ -105,7 +105,7 @@ class BatchedDDPG final : public Update {
   };
   Net make_net(const NetworkSpec& spec, bool trained) const;
   torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
-  void update_on_device();  // the update itself, on batch_ and updating_
+  void update_on_device(bool with_actor);  // the update itself, on batch_ and updating_
   void act_on_device();
   // Agent k's slice of a network, as one tensor per module parameter (each layer's weight, then bias).
   static void copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to);
@@ -125,7 +125,8 @@ class BatchedDDPG final : public Update {
   torch::Tensor sum_critic_loss_, sum_actor_loss_, sum_q_;  // [K] running sums, on the device
   std::vector<std::int64_t> counts_, actor_counts_;          // updates per agent since its stats were taken
   std::unique_ptr<CopyFence> inputs_copied_, observations_copied_;  // guard the pinned host copies
-  std::unique_ptr<GraphedCall> update_call_, act_call_;
+  std::unique_ptr<GraphedCall> update_call_, critic_call_, act_call_;
+  std::int64_t critic_calls_ = 0;  // how often the critic-only update ran
   std::vector<double> actor_lr_, critic_lr_;  // per agent, for the states copied out
   std::unique_ptr<AgentState> scratch_;       // agent(k)'s copy
 };
