@@ -422,6 +422,12 @@ std::vector<Command> add_train_commands(CLI::App& app) {
                     "only training speed on this env (a MuJoCo task, say) with the cleanrl and paper presets, each "
                     "update path side by side");
   bench->add_option("--steps", b->options.train_steps, "env steps of each --env training run")->check(kPositive);
+  bench->add_option("--group", b->options.groups,
+                    "only where a group step's time goes, for groups of these sizes (1,10,200), each run --steps "
+                    "env steps of --preset on --env")
+      ->delimiter(',')
+      ->check(kPositive);
+  bench->add_option("--preset", b->options.preset, "the preset of --group's runs: report (default), paper or cleanrl");
   return {{train, [args] { return run_train(*args); }}, {bench, [b] { return run_bench(*b); }}};
 }
 

@@ -20,6 +20,7 @@
 #include "ddpg/base/run_files.h"
 #include "ddpg/train/group.h"
 #include "ddpg/train/trainer.h"
+#include "ddpg/base/errors.h"
 
 namespace ddpg {
 namespace {
@@ -89,8 +90,6 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
   arms.push_back({"paper preset", paper_preset()});
   arms.push_back({"paper preset, no batch norm", paper_preset()});
   arms.back().config.batch_norm = false;
-  const auto env = make_env(o.train_env);
-  const auto obs = static_cast<std::int64_t>(env->observation_size()), act = static_cast<std::int64_t>(env->action_size());
   for (Arm& arm : arms) {
     Config& e = arm.config;
     e.env = o.train_env;
@@ -121,6 +120,63 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
                       fmt::format("{} nets, batch {}, {} env steps, 1 critic update per step; {}",
                                   fmt::join(e.actor_hidden, "-"), e.batch_size, o.train_steps, path)});
     }
+  }
+  return rows;
+}
+
+// Where a group step's time goes: K runs (seeds 1..K) of the preset trained as one group, twice: once
+// as they train (the end-to-end speed), once with the device waited for after each phase, so that each
+// phase's time is its own (asynchronous device work would otherwise land in the next phase's).
+std::vector<BenchRow> group_profile_rows(const BenchOptions& o) {
+  std::vector<BenchRow> rows;
+  const std::string env = o.train_env.empty() ? preset(o.preset).env : o.train_env;
+  for (const int k : o.groups) {
+    if (k < 1) throw UsageError("bench --group: a group needs at least one run (got " + std::to_string(k) + ")");
+    const auto dir = std::filesystem::temp_directory_path() / fmt::format("ddpg-profile-{}", ::getpid());
+    std::vector<GroupRun> runs;
+    for (int seed = 1; seed <= k; ++seed) {
+      Config c = preset(o.preset);
+      c.env = env;
+      c.seed = static_cast<std::uint64_t>(seed);
+      c.device = o.device;
+      c.threads = o.threads;
+      c.total_timesteps = o.train_steps;
+      c.warmup_episodes = 0;
+      c.warmup_steps = std::min<long long>(c.warmup_steps > 0 ? c.warmup_steps : c.batch_size, o.train_steps / 4);
+      c.warmup_steps = std::max<long long>(c.warmup_steps, c.batch_size);
+      c.checkpoint_every = 0;
+      runs.push_back({c, (dir / fmt::format("seed{}", seed)).string()});
+    }
+    LoopTimes times[2];
+    double wall[2];
+    for (int synced = 0; synced < 2; ++synced) {
+      remove_tree(dir.string());
+      times[synced].synchronize = synced == 1;
+      TrainOptions options;
+      options.times = &times[synced];
+      const auto t0 = Clock::now();
+      train_group(runs, options);
+      wall[synced] = std::chrono::duration<double>(Clock::now() - t0).count();
+    }
+    remove_tree(dir.string());
+    const LoopTimes& t = times[1];
+    const std::string what = fmt::format("{} preset on {}, K = {}", o.preset, env, k);
+    const std::string note = fmt::format("{} env steps a run ({} warm-up), on {}; per group step, device waited for "
+                                         "after each phase",
+                                         o.train_steps, runs.front().config.warmup_steps, o.device);
+    const double per_step = 1e3 / static_cast<double>(std::max(1LL, t.steps));
+    const std::pair<const char*, double> parts[] = {
+        {"act", t.act},           {"env steps", t.env}, {"update (minibatches, copies, update)", t.update},
+        {"bookkeeping", t.bookkeeping}, {"tests", t.tests}, {"checkpoints and run ends", t.checkpoints}};
+    double sum = 0;
+    for (const auto& [name, seconds] : parts) {
+      rows.push_back({fmt::format("{}: {}", what, name), seconds * per_step, "ms", note});
+      sum += seconds;
+    }
+    rows.push_back({fmt::format("{}: all phases", what), sum * per_step, "ms", note});
+    rows.push_back({fmt::format("{}: aggregate", what), static_cast<double>(times[0].env_steps) / wall[0], "steps/s",
+                    fmt::format("{} env steps over all runs in {:.1f} s, as it trains (no waits), setup included",
+                                times[0].env_steps, wall[0])});
   }
   return rows;
 }
@@ -251,6 +307,7 @@ void end_to_end_rows(const BenchOptions& o, const Path& path, const torch::Devic
 std::vector<BenchRow> run_benchmarks(const BenchOptions& o) {
   configure_runtime(o.threads);
   const torch::Device device = resolve_device(o.device);
+  if (!o.groups.empty()) return group_profile_rows(o);
   if (!o.train_env.empty()) return task_training_rows(o);
   std::vector<BenchRow> rows;
   env_rows(o, rows);

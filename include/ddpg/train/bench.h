@@ -23,6 +23,11 @@ struct BenchOptions {
   // (paper with and without batch normalization), each path side by side, `train_steps` env steps each.
   std::string train_env;
   long long train_steps = 3000;
+  // Non-empty: instead of the above, where a group step's time goes (act, env steps, update,
+  // bookkeeping, tests, checkpoints) for groups of each of these sizes, `train_steps` env steps a
+  // run of `preset` on train_env, on `device`.
+  std::vector<int> groups;
+  std::string preset = "report";
 };
 
 std::vector<BenchRow> run_benchmarks(const BenchOptions& options);
