@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
-#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [study] [study50] [noise50] [sweeps] [all]   (all: build test bench)
+#   bash scripts/gpu_check.sh [build] [test|unit] [bench] [mujoco] [study] [study50] [noise50] [sweeps]
+#                             [mujoco_study] [collect] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
+# mujoco:  MuJoCo on the GPU machine: the CUDA and group tests, one CPU core's cleanrl HalfCheetah, and where a
+#          group step's time goes (bench --group) for cleanrl HalfCheetah at K = 1, 10, 30 and the report
+#          preset at K = 1, 10, 200
+# mujoco_study: starts studies/mujoco.toml (STUDY=file to choose another) on CUDA in its own session
+#          (setsid) into build-cuda/studies/NAME and returns: it trains on while the machine is held
+#          (the device keeps such a process until the machine goes back); poll with `collect`
+# collect: the study's status, log and records so far (config, episodes, eval, summary, actor.pt, no
+#          checkpoints) as $OUT/NAME_records.tar.xz
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
 # study50: studies/report50.toml (200 runs), resumable as the sweeps are (SWEEP_SECONDS)
 # noise50: studies/noise50.toml (500 MountainCar runs as batched groups), resumable as the sweeps are
@@ -83,6 +92,42 @@ if want bench; then
     /usr/bin/time -f "K=$k wall %e s" $DDPG train --seeds 1-$k --device cuda --set episodes=10 --set test_episodes=0 \
       --set checkpoint_every=0 --out /tmp/group-$k | grep "^done:"
   done
+fi
+
+if want mujoco; then
+  stamp mujoco
+  $DDPG env list | grep -c -- "-v4" || echo "no MuJoCo tasks in this build"
+  build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:BatchedDDPG*:GraphedCall*' 2>&1 | grep -E "^\[  (PASSED|FAILED) |FAILED|Failure" | head -20
+  stamp "cleanrl HalfCheetah on one CPU core (the engine) and the reference, 1500 steps"
+  $DDPG bench --device cpu --env HalfCheetah-v4 --steps 1500 | tee "$OUT/bench_hc_cpu.md"
+  stamp "where a group step's time goes: cleanrl HalfCheetah"
+  $DDPG bench --device cuda --group 1,10,30 --preset cleanrl --env HalfCheetah-v4 --steps 4000 | tee "$OUT/profile_hc.md"
+  stamp "where a group step's time goes: report preset"
+  $DDPG bench --device cuda --group 1,10,200 --steps 2000 | tee "$OUT/profile_report.md"
+fi
+
+STUDY="${STUDY:-studies/mujoco.toml}"
+STUDY_NAME=$(basename "$STUDY" .toml)
+if want mujoco_study; then
+  stamp "start $STUDY in the background"
+  mkdir -p build-cuda/studies
+  setsid nohup $DDPG study --config "$STUDY" --out "build-cuda/studies/$STUDY_NAME" --device cuda --no-figures \
+    > "build-cuda/studies/$STUDY_NAME.log" 2>&1 < /dev/null &
+  sleep 20
+  cat "build-cuda/studies/$STUDY_NAME.log"
+fi
+
+if want collect; then
+  stamp "collect $STUDY_NAME"
+  d="build-cuda/studies/$STUDY_NAME"
+  $DDPG study status "$d" | tail -12
+  tail -c 3000 "$d.log"
+  for f in "$d"/runs/*/seed*/episodes.csv; do echo "$f: $(($(wc -l < "$f") - 1)) episodes, $(tail -1 "$f" | cut -c1-80)"; done | head -40
+  nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
+  (cd build-cuda/studies && find "$STUDY_NAME" "$STUDY_NAME.log" -path "*/checkpoints" -prune -o -type f \
+     \( -name "*.csv" -o -name "*.json" -o -name "*.toml" -o -name "*.log" -o -name "actor.pt" -o -name "*.md" \) -print |
+     tar -cJf "$OUT/${STUDY_NAME}_records.tar.xz" -T -)
+  ls -la "$OUT/${STUDY_NAME}_records.tar.xz"
 fi
 
 study() {  # name, study file

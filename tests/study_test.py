@@ -483,7 +483,8 @@ class ShippedStudies(unittest.TestCase):
     # What README and REPRODUCTION.md say each file in studies/ runs: arms x seeds. A file that no longer
     # parses, or that drifted from what the docs promise, fails here before anyone spends hours on it.
     RUNS = {"report": (4, 10), "report50": (4, 50), "ablations": (4, 10), "slumps": (5, 30),
-            "sensitivity": (22, 20), "noise": (14, 20), "noise50": (10, 50), "mujoco": (5, 10), "replay": (4, 20)}
+            "sensitivity": (22, 20), "noise": (14, 20), "noise50": (10, 50), "mujoco": (3, 10), "mujoco_paper": (2, 10),
+            "replay": (4, 20)}
 
     def test_each_study_file_expands_into_the_runs_its_docs_promise(self):
         files = sorted(glob.glob(os.path.join(harness.ARGS.source, "studies", "*.toml")))
@@ -491,7 +492,7 @@ class ShippedStudies(unittest.TestCase):
         self.assertEqual(sorted(names), sorted(self.RUNS), "a study file without an entry here, or the reverse")
         mujoco = "HalfCheetah-v4" in harness.ddpg("env", "list", check=True).stdout
         for name, path in zip(names, files):
-            if name == "mujoco" and not mujoco:
+            if name.startswith("mujoco") and not mujoco:
                 continue  # its envs are not in a build without MuJoCo
             d = harness.tmp("shipped-" + name)
             os.makedirs(d)
