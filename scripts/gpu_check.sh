@@ -12,7 +12,8 @@
 #          preset at K = 1, 10, 200
 # mujoco_study: starts studies/mujoco.toml (STUDY=file to choose another) on CUDA in its own session
 #          (setsid) into build-cuda/studies/NAME and returns: it trains on while the machine is held
-#          (the device keeps such a process until the machine goes back); poll with `collect`
+#          (the device keeps such a process until the machine goes back); poll with `collect`. JOBS=1: one
+#          group at a time, in the study's order (HalfCheetah first), each at the card's full speed
 # collect: the study's status, log and records so far (config, episodes, eval, summary, actor.pt, no
 #          checkpoints) as $OUT/NAME_records.tar.xz
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
@@ -111,7 +112,7 @@ STUDY_NAME=$(basename "$STUDY" .toml)
 if want mujoco_study; then
   stamp "start $STUDY in the background"
   mkdir -p build-cuda/studies
-  setsid nohup $DDPG study --config "$STUDY" --out "build-cuda/studies/$STUDY_NAME" --device cuda --no-figures \
+  setsid nohup $DDPG study --config "$STUDY" --out "build-cuda/studies/$STUDY_NAME" --device cuda --no-figures ${JOBS:+-j $JOBS} \
     > "build-cuda/studies/$STUDY_NAME.log" 2>&1 < /dev/null &
   sleep 20
   cat "build-cuda/studies/$STUDY_NAME.log"
@@ -124,7 +125,7 @@ if want collect; then
   tail -c 3000 "$d.log"
   for f in "$d"/runs/*/seed*/episodes.csv; do echo "$f: $(($(wc -l < "$f") - 1)) episodes, $(tail -1 "$f" | cut -c1-80)"; done | head -40
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
-  (cd build-cuda/studies && find "$STUDY_NAME" "$STUDY_NAME.log" -path "*/checkpoints" -prune -o -type f \
+  (cd build-cuda/studies && find -H "$STUDY_NAME" "$STUDY_NAME.log" -path "*/checkpoints" -prune -o -type f \
      \( -name "*.csv" -o -name "*.json" -o -name "*.toml" -o -name "*.log" -o -name "actor.pt" -o -name "*.md" \) -print |
      tar -cJf "$OUT/${STUDY_NAME}_records.tar.xz" -T -)
   ls -la "$OUT/${STUDY_NAME}_records.tar.xz"
