@@ -19,6 +19,10 @@ include(GoogleTest)
 
 add_executable(env_tests env_test.cpp mujoco_test.cpp)
 target_link_libraries(env_tests PRIVATE ddpg_envs GTest::gtest_main)
+# mujoco_test.cpp reads MuJoCo's C API itself (Debian's headers sit on the default path; a staged copy does not).
+if(TARGET mujoco::mujoco)
+  target_link_libraries(env_tests PRIVATE mujoco::mujoco)
+endif()
 gtest_discover_tests(env_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(ddpg_tests
