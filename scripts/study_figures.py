@@ -76,10 +76,20 @@ def on_common_steps(curves, points=200):
     return out
 
 
+# CleanRL's published DDPG returns at 1M steps (episodic training return, 3 seeds, v4 tasks; mean, std),
+# drawn on the training figures: ../shared/docs/reference-setup.md.
+CLEANRL_1M = {"HalfCheetah-v4": (10374, 157), "Hopper-v4": (1577, 819), "Walker2d-v4": (1240, 390)}
+
+
 def arm_label(arm, arms):
-    """The arm's name without what every arm on its env shares."""
+    """The arm's name without what every arm on its env shares: a sweep's key and value, a grid's axes."""
     same_env = [a for a in arms if a["env"] == arm["env"]]
     parts = [f"{arm['noise']} noise"]
+    sweep = arm.get("sweep")
+    if sweep and sweep.get("base"):
+        parts.append("sweep base")
+    elif sweep:
+        parts.append(f"{sweep['key']}={sweep['value']}")
     for key, value in arm["axes"].items():
         if key in ("env", "noise"):
             continue
@@ -264,6 +274,10 @@ def main():
                             for arm in env_arms])
             if threshold is not None:
                 ax.axhline(threshold, color="gray", linestyle="--", linewidth=1, label=f"success threshold {threshold:g}")
+            if kind == "training" and env in CLEANRL_1M:
+                m, sd = CLEANRL_1M[env]
+                ax.errorbar([1_000_000], [m], yerr=[sd], fmt="D", color="black", capsize=4,
+                            label=f"CleanRL DDPG at 1M steps: {m:,} +- {sd} (3 seeds)")
             tag = REPORT_FIGURE.get((kind, env))
             title = f"{env}: {kind} return" + (f" ({tag})" if tag else "")
             finish(fig, ax, os.path.join(out, f"{kind}_{env}.png"), title, "env steps" if steps else "training episode",

@@ -122,3 +122,72 @@ TEST(Statistics, SlumpsFollowTheRuleAsWritten) {
 
 }  // namespace
 }  // namespace ddpg
+
+// The sign-flip test by hand: d = (1, 2, 3, 4) sums to 10, and of the 16 sign patterns only all-plus and
+// all-minus reach |sum| 10: p = 2/16. d = (3, 1, 1): |sum| >= 5 for +++ and --- only, 2 of 8.
+TEST(PairedStatistics, SignFlipPValuesCountedByHand) {
+  const auto r = ddpg::paired_difference({1, 2, 3, 4}, {0, 0, 0, 0});
+  EXPECT_TRUE(r.exact);
+  EXPECT_EQ(r.pairs, 4u);
+  EXPECT_DOUBLE_EQ(r.mean, 2.5);
+  EXPECT_DOUBLE_EQ(r.median, 2.5);
+  EXPECT_DOUBLE_EQ(r.p, 0.125);
+  EXPECT_DOUBLE_EQ(ddpg::paired_difference({4, 2, 2}, {1, 1, 1}).p, 0.25);
+  // No difference on average: every pattern reaches |sum| = 0.
+  EXPECT_DOUBLE_EQ(ddpg::paired_difference({1, 0}, {0, 1}).p, 1.0);
+  // The interval is over the differences: a constant shift has a point interval.
+  const auto shift = ddpg::paired_difference({5, 6, 7, 8, 9}, {3, 4, 5, 6, 7});
+  EXPECT_DOUBLE_EQ(shift.mean_ci.low, 2.0);
+  EXPECT_DOUBLE_EQ(shift.mean_ci.high, 2.0);
+  EXPECT_DOUBLE_EQ(shift.p, 2.0 / 32);
+}
+
+// Pairing is what the test is for: a seed effect far larger than the arm effect hides the arm effect
+// from an unpaired test, not from the paired one.
+TEST(PairedStatistics, PairingRemovesTheSeedEffect) {
+  std::vector<double> a, b;
+  for (int s = 0; s < 12; ++s) {
+    const double seed_effect = 100.0 * ((s * 7) % 12);
+    a.push_back(seed_effect + 1.0 + 0.1 * (s % 3));
+    b.push_back(seed_effect);
+  }
+  EXPECT_DOUBLE_EQ(ddpg::paired_difference(a, b).p, 2.0 / 4096);  // every d > 0
+  EXPECT_GT(ddpg::permutation_p(a, b, 5000, 1), 0.9);
+}
+
+// Past kExactSignFlipPairs the p-value is Monte Carlo: close to the exact count, done here by brute force.
+TEST(PairedStatistics, MonteCarloSignFlipAgreesWithTheExactCount) {
+  std::vector<double> a, b(21, 0.0);
+  for (int i = 0; i < 21; ++i) a.push_back(((i * 37) % 11) - 3.0);
+  double sum = 0;
+  for (double v : a) sum += v;
+  long long hits = 0;
+  for (std::uint64_t signs = 0; signs < (std::uint64_t{1} << 21); ++signs) {
+    double s = 0;
+    for (int i = 0; i < 21; ++i) s += (signs >> i & 1) ? -a[i] : a[i];
+    hits += std::fabs(s) >= std::fabs(sum) - 1e-9;
+  }
+  const double exact = static_cast<double>(hits) / (1 << 21);
+  const auto r = ddpg::paired_difference(a, b, 0.95, 40000, 3);
+  EXPECT_FALSE(r.exact);
+  EXPECT_NEAR(r.p, exact, 0.01);
+  EXPECT_THROW(ddpg::paired_difference({1, 2}, {1}), ddpg::Error);
+}
+
+// Of the C(6, 3) = 20 relabellings of (0, 0, 0) against (10, 10, 10), two reach |difference| 10.
+TEST(PairedStatistics, PermutationPOfSeparatedSamples) {
+  EXPECT_NEAR(ddpg::permutation_p({0, 0, 0}, {10, 10, 10}, 40000, 5), 0.1, 0.006);
+  EXPECT_DOUBLE_EQ(ddpg::permutation_p({1, 2}, {2, 1}, 100, 5), 1.0);
+}
+
+// Holm by hand: sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04 -> running max.
+TEST(PairedStatistics, HolmStepDownByHand) {
+  const auto adj = ddpg::holm_adjusted({0.01, 0.04, 0.03, 0.005});
+  ASSERT_EQ(adj.size(), 4u);
+  EXPECT_DOUBLE_EQ(adj[0], 0.03);
+  EXPECT_DOUBLE_EQ(adj[1], 0.06);
+  EXPECT_DOUBLE_EQ(adj[2], 0.06);
+  EXPECT_DOUBLE_EQ(adj[3], 0.02);
+  EXPECT_DOUBLE_EQ(ddpg::holm_adjusted({0.6, 0.9})[1], 1.0);  // capped at 1
+  EXPECT_TRUE(ddpg::holm_adjusted({}).empty());
+}

@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "ddpg/base/errors.h"
 #include "ddpg/study/study.h"
 #include "ddpg/study/study_report.h"
 
@@ -103,6 +104,104 @@ TEST(StudyReport, ArmsThatDifferInOneKeyAreCompared) {
   EXPECT_EQ(cmp[0].key, "tau");
   EXPECT_DOUBLE_EQ(cmp[0].p, 0.0);  // every run of the base loses to every run of tau 0.05
   EXPECT_LE(cmp[0].ci.high, 0.0 + 1e-12);
+}
+
+// The arms share seeds 1-4: compared seed by seed. Differences (1, 2, 3, 4) - (0, 0, 0, 0) = 1..4: mean 2.5,
+// sign-flip p = 2/16 (only all-plus and all-minus reach |sum| 10). With one unfinished seed, three pairs.
+TEST(StudyReport, ArmsSharingSeedsArePairedBySeed) {
+  Fixture f;
+  f.finals(0, {1, 2, 3, 4});
+  f.finals(1, {0, 0, 0, 0});
+  auto cmp = compare_arms(f.study, f.records);
+  ASSERT_EQ(cmp.size(), 1u);
+  EXPECT_TRUE(cmp[0].paired);
+  EXPECT_EQ(cmp[0].diff.pairs, 4u);
+  EXPECT_DOUBLE_EQ(cmp[0].diff.mean, 2.5);
+  EXPECT_DOUBLE_EQ(cmp[0].p_value, 0.125);
+  EXPECT_DOUBLE_EQ(cmp[0].p_holm, 0.125);  // a family of one
+  EXPECT_FALSE(cmp[0].survives());
+  f.records[1].runs[0].finished = false;  // seed 1 of arm b: its pair drops out
+  cmp = compare_arms(f.study, f.records);
+  EXPECT_EQ(cmp[0].diff.pairs, 3u);
+  EXPECT_DOUBLE_EQ(cmp[0].diff.mean, 3.0);
+  const SeedPairs pairs = seed_pairs(f.records[0], f.records[1]);
+  EXPECT_EQ(pairs.seeds, (std::vector<std::uint64_t>{2, 3, 4}));
+}
+
+// Holm across the comparisons that are not primary, and the primary ones as their own family: three
+// tau arms against the base (sweep), each pair of arms differing in tau compared (6 comparisons); naming
+// one as primary takes it out of the others' family.
+TEST(StudyReport, HolmCorrectsEachFamilyAndPrimaryComparisonsAreTheirOwn) {
+  Study study = parse_study(R"(
+name = "h"
+seeds = [1, 2, 3, 4, 5, 6]
+[set]
+env = "Pendulum-v1"
+[[sweep]]
+tau = [0.02, 0.05, 0.1]
+[comparisons]
+primary = [["Pendulum-v1_ou", "Pendulum-v1_ou_tau-0.05"]]
+)",
+                            "h.toml");
+  ASSERT_EQ(study.arms.size(), 4u);
+  ASSERT_EQ(study.primary.size(), 1u);
+  std::vector<ArmRecords> records(study.arms.size());
+  for (std::size_t a = 0; a < study.arms.size(); ++a) records[a].arm = &study.arms[a];
+  for (const auto& run : study.runs) {
+    RunRecord r;
+    r.run = &run;
+    r.finished = true;
+    // Arm a's seed s returns 10 s + a: every per-seed difference between two arms is the same sign.
+    r.final_return = 10.0 * static_cast<double>(run.seed) + run.arm;
+    records[static_cast<std::size_t>(run.arm)].runs.push_back(r);
+  }
+  const auto cmp = compare_arms(study, records);
+  ASSERT_EQ(cmp.size(), 6u);
+  int primary = 0;
+  for (const auto& c : cmp) {
+    EXPECT_TRUE(c.paired);
+    EXPECT_DOUBLE_EQ(c.p_value, 2.0 / 64);  // 6 pairs, all one sign
+    if (c.primary) {
+      ++primary;
+      EXPECT_DOUBLE_EQ(c.p_holm, 2.0 / 64);  // alone in its family
+      EXPECT_TRUE(c.survives());
+    } else {
+      // Five equal p-values: Holm multiplies the smallest by 5, and the running maximum keeps that.
+      EXPECT_DOUBLE_EQ(c.p_holm, 5 * 2.0 / 64);
+      EXPECT_FALSE(c.survives());
+    }
+  }
+  EXPECT_EQ(primary, 1);
+}
+
+TEST(StudyReport, PrimaryComparisonsMustNameArmsOfTheStudy) {
+  const std::string head = "name = \"p\"\nseeds = [1]\n[set]\nenv = \"Pendulum-v1\"\n[[sweep]]\ntau = [0.01]\n";
+  const auto error = [&](const std::string& tail) {
+    try {
+      parse_study(head + tail, "p.toml");
+    } catch (const UsageError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error("[comparisons]\nprimary = [[\"Pendulum-v1_ou\", \"nope\"]]\n").find("'nope'"), std::string::npos);
+  EXPECT_NE(error("[comparisons]\nprimary = [\"Pendulum-v1_ou\"]\n").find("primary = "), std::string::npos);
+  EXPECT_NE(error("[comparisons]\nprimary = [[\"Pendulum-v1_ou\", \"Pendulum-v1_ou\"]]\n").find("itself"),
+            std::string::npos);
+  EXPECT_NE(error("[comparisons]\nfamily = 1\n").find("'family'"), std::string::npos);
+}
+
+// CleanRL's number: the mean of each run's last N training returns, then over runs.
+TEST(StudyReport, TrainingWindowsAverageEachRunsLastEpisodes) {
+  Fixture f;
+  for (std::size_t i = 0; i < 4; ++i)
+    f.records[0].runs[i].training_returns = {0, 0, 10.0 * static_cast<double>(i), 20.0 * static_cast<double>(i)};
+  const TrainingWindow w = training_window(f.records[0], 2);
+  ASSERT_EQ(w.per_run.size(), 4u);
+  EXPECT_DOUBLE_EQ(w.per_run[3], 45.0);  // (30 + 60) / 2
+  EXPECT_DOUBLE_EQ(w.mean, (0 + 15 + 30 + 45) / 4.0);
+  EXPECT_NEAR(w.sd, std::sqrt((22.5 * 22.5 + 7.5 * 7.5) * 2 / 3), 1e-9);
+  EXPECT_DOUBLE_EQ(training_window(f.records[0], 100).per_run[1], 7.5);  // a window longer than the run
 }
 
 }  // namespace

@@ -111,6 +111,80 @@ Interval probability_of_improvement_ci(const std::vector<double>& a, const std::
   return percentile_interval(std::move(results), level);
 }
 
+namespace {
+
+// A tolerance for "reaches the observed statistic": sums in another order differ in the last bits.
+bool at_least(double value, double observed) { return value >= observed - 1e-12 * std::max(1.0, std::fabs(observed)); }
+
+}  // namespace
+
+PairedDifference paired_difference(const std::vector<double>& a, const std::vector<double>& b, double level,
+                                   int resamples, std::uint64_t seed) {
+  require_values(a, "paired difference");
+  if (a.size() != b.size()) throw Error("paired difference of unequal samples");
+  PairedDifference r;
+  std::vector<double> d(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) d[i] = a[i] - b[i];
+  r.pairs = d.size();
+  r.mean = mean(d);
+  r.median = median(d);
+  r.mean_ci = bootstrap_ci(d, mean, level, resamples, seed);
+  r.median_ci = bootstrap_ci(d, median, level, resamples, seed);
+  const double observed = std::fabs(r.mean) * static_cast<double>(d.size());  // |sum|
+  long long hits = 0;
+  if (d.size() <= kExactSignFlipPairs) {
+    r.exact = true;
+    const std::uint64_t patterns = std::uint64_t{1} << d.size();
+    for (std::uint64_t signs = 0; signs < patterns; ++signs) {
+      double sum = 0;
+      for (std::size_t i = 0; i < d.size(); ++i) sum += (signs >> i & 1) ? -d[i] : d[i];
+      hits += at_least(std::fabs(sum), observed);
+    }
+    r.p = static_cast<double>(hits) / static_cast<double>(patterns);
+    return r;
+  }
+  Rng rng(seed + 1);
+  for (int t = 0; t < resamples; ++t) {
+    double sum = 0;
+    for (double v : d) sum += (rng.next_u64() >> 63) ? -v : v;
+    hits += at_least(std::fabs(sum), observed);
+  }
+  r.p = static_cast<double>(hits + 1) / static_cast<double>(resamples + 1);
+  return r;
+}
+
+double permutation_p(const std::vector<double>& a, const std::vector<double>& b, int resamples, std::uint64_t seed) {
+  require_values(a, "permutation test");
+  require_values(b, "permutation test");
+  std::vector<double> pooled(a);
+  pooled.insert(pooled.end(), b.begin(), b.end());
+  const double observed = std::fabs(mean(a) - mean(b));
+  Rng rng(seed);
+  long long hits = 0;
+  const std::size_t n = pooled.size(), na = a.size();
+  for (int t = 0; t < resamples; ++t) {
+    // A random relabelling: the first na of a Fisher-Yates shuffle are arm a.
+    for (std::size_t i = 0; i < na; ++i) std::swap(pooled[i], pooled[i + rng.index(n - i)]);
+    double sa = 0, sb = 0;
+    for (std::size_t i = 0; i < n; ++i) (i < na ? sa : sb) += pooled[i];
+    hits += at_least(std::fabs(sa / static_cast<double>(na) - sb / static_cast<double>(n - na)), observed);
+  }
+  return static_cast<double>(hits + 1) / static_cast<double>(resamples + 1);
+}
+
+std::vector<double> holm_adjusted(const std::vector<double>& p) {
+  std::vector<std::size_t> order(p.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return p[x] < p[y]; });
+  std::vector<double> adjusted(p.size());
+  double running = 0;
+  for (std::size_t j = 0; j < order.size(); ++j) {
+    running = std::max(running, std::min(1.0, static_cast<double>(p.size() - j) * p[order[j]]));
+    adjusted[order[j]] = running;
+  }
+  return adjusted;
+}
+
 Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule) {
   Slumps s;
   bool in_slump = false;

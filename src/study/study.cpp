@@ -90,6 +90,7 @@ struct StudyFile {
   std::map<std::string, double> thresholds;  // env -> final test return counted as solved
   std::map<std::string, SlumpRule> slump_rules;
   std::map<std::string, double> goals;
+  std::vector<std::pair<std::string, std::string>> primary;  // [comparisons] primary, as arm names
 };
 
 toml::table parse_toml(const std::string& text, const std::string& source) {
@@ -137,13 +138,32 @@ void read_env_tables(const toml::table& t, const std::string& source, StudyFile&
   read_env_table(t, "goal", "a number", source, f.goals, number);
 }
 
+// [comparisons] primary = [["A", "B"], ...]: pairs of arm names (checked once the arms exist).
+std::vector<std::pair<std::string, std::string>> read_primary(const toml::table& t, const std::string& source) {
+  std::vector<std::pair<std::string, std::string>> out;
+  if (!t.contains("comparisons")) return out;
+  const toml::table* c = t["comparisons"].as_table();
+  const std::string form = source + ": [comparisons] takes primary = [[\"arm A\", \"arm B\"], ...]";
+  if (!c) throw UsageError(form);
+  for (const auto& [key, node] : *c)
+    if (key.str() != "primary") throw UsageError(fmt::format("{}: unknown key '{}' in [comparisons]", source, key.str()));
+  const toml::array* pairs = (*c)["primary"].as_array();
+  if (!pairs) throw UsageError(form);
+  for (const auto& pair : *pairs) {
+    const toml::array* two = pair.as_array();
+    if (!two || two->size() != 2 || !(*two)[0].is_string() || !(*two)[1].is_string()) throw UsageError(form);
+    out.emplace_back(*(*two)[0].value<std::string>(), *(*two)[1].value<std::string>());
+  }
+  return out;
+}
+
 StudyFile read_study_file(const toml::table& t, const std::string& source) {
   for (const auto& [key, node] : t) {
     const std::string k(key.str());
     if (k != "name" && k != "seeds" && k != "set" && k != "grid" && k != "sweep" && k != "success_threshold" &&
-        k != "slump" && k != "goal")
+        k != "slump" && k != "goal" && k != "comparisons")
       throw UsageError(fmt::format("{}: unknown key '{}' (a study has name, seeds, [set], [[grid]], [[sweep]], "
-                                   "[success_threshold], [slump] and [goal])",
+                                   "[success_threshold], [slump], [goal] and [comparisons])",
                                    source, k));
   }
   StudyFile f;
@@ -157,6 +177,7 @@ StudyFile read_study_file(const toml::table& t, const std::string& source) {
     if (f.common.contains("seed")) throw UsageError(source + ": 'seed' cannot be set (the study's 'seeds' list sets it)");
   }
   read_env_tables(t, source, f);
+  f.primary = read_primary(t, source);
   f.grids = t["grid"].as_array();
   f.sweeps = t["sweep"].as_array();
   if (f.grids && !f.grids->is_array_of_tables()) throw UsageError(source + ": 'grid' must be [[grid]] tables");
@@ -325,6 +346,24 @@ std::vector<StudyRun> runs_of(const Study& study) {
 
 }  // namespace
 
+// The primary comparisons as arm indices: both arms must exist and train on one env.
+std::vector<std::pair<int, int>> primary_pairs(const StudyFile& file, const Study& study, const std::string& source) {
+  const auto index = [&](const std::string& name) {
+    for (std::size_t i = 0; i < study.arms.size(); ++i)
+      if (study.arms[i].name == name) return static_cast<int>(i);
+    throw UsageError(fmt::format("{}: [comparisons] names an arm '{}' that the study does not have", source, name));
+  };
+  std::vector<std::pair<int, int>> out;
+  for (const auto& [a, b] : file.primary) {
+    const int i = index(a), j = index(b);
+    if (i == j) throw UsageError(fmt::format("{}: [comparisons] compares arm '{}' with itself", source, a));
+    if (study.arms[static_cast<std::size_t>(i)].config.env != study.arms[static_cast<std::size_t>(j)].config.env)
+      throw UsageError(fmt::format("{}: [comparisons] '{}' and '{}' train on different envs", source, a, b));
+    out.emplace_back(i, j);
+  }
+  return out;
+}
+
 Study parse_study(const std::string& text, const std::string& source) {
   const toml::table t = parse_toml(text, source);
   const StudyFile file = read_study_file(t, source);
@@ -338,6 +377,7 @@ Study parse_study(const std::string& text, const std::string& source) {
   for (std::size_t w = 0; file.sweeps && w < file.sweeps->size(); ++w)
     arms.sweep(*file.sweeps->get(w)->as_table(), fmt::format("{} [[sweep]] {}", source, w + 1));
   study.runs = runs_of(study);
+  study.primary = primary_pairs(file, study, source);
   return study;
 }
 

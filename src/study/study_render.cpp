@@ -44,6 +44,7 @@ class Report {
   void slumps();
   void goal();
   void comparisons();
+  void training_windows();
   void blas_note();
   void write(const fs::path& out) const;
   const std::string& markdown() const { return md_; }
@@ -260,26 +261,81 @@ void Report::goal() {
          md;
 }
 
-// Pairs of arms on one env that differ in one config key.
+// Pairs of arms on one env that differ in one config key, and the study's primary comparisons: paired
+// by seed where they share seeds, with Holm-corrected p-values.
 void Report::comparisons() {
   json_["comparisons"] = nlohmann::json::array();
   std::string md;
-  for (const Comparison& c : compare_arms(study_, records_)) {
+  const auto cmp = compare_arms(study_, records_);
+  for (const Comparison& c : cmp) {
     const std::string& env = study_.arms[c.a].config.env;
     const std::string &A = study_.arms[c.a].name, &B = study_.arms[c.b].name;
+    const char* family = c.primary ? "primary" : "other";
+    const char* test = c.paired ? (c.diff.exact ? "sign-flip exact" : "sign-flip Monte Carlo") : "permutation";
+    const std::string pairs = c.paired ? std::to_string(c.diff.pairs) : "";
     cmp_rows_.push_back({env, A, B, c.key, format_number(c.p), format_number(c.ci.low), format_number(c.ci.high),
-                         std::to_string(records_[c.a].finals().size()), std::to_string(records_[c.b].finals().size())});
-    json_["comparisons"].push_back({{"env", env}, {"arm_a", A}, {"arm_b", B}, {"differs_in", c.key},
-                                    {"p_a_beats_b", c.p}, {"ci", {c.ci.low, c.ci.high}}});
-    // Beyond seed noise: the interval leaves out 0.5, a coin flip between the two arms' seeds.
-    const char* beyond = c.ci.low > 0.5 ? "A" : c.ci.high < 0.5 ? "B" : "";
-    md += fmt::format("| {} | {} | {} | {} | {:.2f} {} | {} |\n", env, A, B, c.key, c.p, ci_text(c.ci, 2), beyond);
+                         std::to_string(records_[c.a].finals().size()), std::to_string(records_[c.b].finals().size()),
+                         pairs, format_number(c.diff.mean), c.paired ? format_number(c.diff.mean_ci.low) : "",
+                         c.paired ? format_number(c.diff.mean_ci.high) : "", c.paired ? format_number(c.diff.median) : "",
+                         test, format_number(c.p_value), family, format_number(c.p_holm), c.survives() ? "1" : "0"});
+    nlohmann::json j = {{"env", env},          {"arm_a", A},         {"arm_b", B},
+                        {"differs_in", c.key}, {"p_a_beats_b", c.p}, {"ci", {c.ci.low, c.ci.high}},
+                        {"paired", c.paired},  {"mean_difference", c.diff.mean}, {"test", test},
+                        {"p_value", c.p_value}, {"family", family}, {"p_holm", c.p_holm}, {"survives_holm", c.survives()}};
+    if (c.paired) {
+      j["pairs"] = c.diff.pairs;
+      j["mean_difference_ci"] = {c.diff.mean_ci.low, c.diff.mean_ci.high};
+      j["median_difference"] = c.diff.median;
+      j["median_difference_ci"] = {c.diff.median_ci.low, c.diff.median_ci.high};
+    }
+    json_["comparisons"].push_back(j);
+    const std::string diff = c.paired ? fmt::format("{:+.1f} {} ({} seeds)", c.diff.mean, ci_text(c.diff.mean_ci, 1), c.diff.pairs)
+                                      : fmt::format("{:+.1f} (unpaired)", c.diff.mean);
+    const std::string median = c.paired ? fmt::format("{:+.1f}", c.diff.median) : "";
+    const char* better = !c.survives() ? "" : c.diff.mean > 0 ? "A" : "B";
+    // Unequal budgets (the report trained MountainCar Gauss for 100 episodes, OU for 300) are said in the row.
+    const Config &ca = study_.arms[c.a].config, &cb = study_.arms[c.b].config;
+    std::string differs = c.key.empty() ? "(several keys)" : c.key;
+    if (budget_text(ca) != budget_text(cb))
+      differs += fmt::format("; budgets differ: {} against {} episodes", budget_text(ca), budget_text(cb));
+    md += fmt::format("| {} | {} | {} | {} | {} | {} | {:.3g} | {:.3g} ({}) | {} | {:.2f} {} |\n", env, A, B, differs,
+                      diff, median, c.p_value, c.p_holm, family, better, c.p, ci_text(c.ci, 2));
   }
   if (md.empty()) return;
-  md_ += "\nP(a random run of arm A ends with a higher final test return than a random run of arm B), ties "
-         "counting half, with a 95% bootstrap interval (seeds resampled within each arm); the last column names "
-         "the better arm where the interval leaves out 0.5, a difference beyond seed noise:\n\n"
-         "| env | arm A | arm B | differs in | P(A beats B) [95% CI] | better beyond seed noise |\n"
+  md_ += "\nComparisons of final test returns. Where two arms finished the same seeds (a study's arms share its "
+         "seeds: the same env starts and noise draws), they are compared seed by seed: the mean per-seed "
+         "difference A - B with a 95% paired bootstrap interval, the median difference, and the two-sided "
+         "sign-flip p-value of the mean difference (exact up to 20 seeds, else Monte Carlo); otherwise unpaired, "
+         "with a permutation p-value. Holm's correction runs within each family: the study file's primary "
+         "comparisons ([comparisons]), and all the others. The better arm is named where its Holm p is below "
+         "0.05. P(A beats B) is the unpaired chance that a random run of A ends above a random run of B, ties "
+         "half, with a 95% bootstrap interval (seeds resampled within each arm):\n\n"
+         "| env | arm A | arm B | differs in | mean A - B [95% CI] | median A - B | p | Holm p (family) | better "
+         "after Holm | P(A beats B) [95% CI] |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" +
+         md;
+}
+
+// Arms with a step budget (CleanRL's kind of run): the mean return of each run's last 100 and last 10
+// training episodes, CleanRL's benchmark measure, apart from the noise-free tests above.
+void Report::training_windows() {
+  std::string md;
+  json_["training_windows"] = nlohmann::json::array();
+  for (std::size_t a = 0; a < study_.arms.size(); ++a) {
+    if (study_.arms[a].config.total_timesteps <= 0) continue;
+    const TrainingWindow last100 = training_window(records_[a], 100), last10 = training_window(records_[a], 10);
+    if (last100.per_run.empty()) continue;
+    md += fmt::format("| {} | {} | {:.0f} {} | {:.0f} | {:.0f} {} | {:.0f} |\n", study_.arms[a].name, last100.per_run.size(),
+                      last100.mean, ci_text(last100.mean_ci, 0), last100.sd, last10.mean, ci_text(last10.mean_ci, 0),
+                      last10.sd);
+    for (const TrainingWindow* w : {&last100, &last10})
+      json_["training_windows"].push_back({{"arm", study_.arms[a].name}, {"window", w->window}, {"per_run", w->per_run},
+                                           {"mean", w->mean}, {"sd", w->sd}, {"ci", {w->mean_ci.low, w->mean_ci.high}}});
+  }
+  if (md.empty()) return;
+  md_ += "\nTraining returns, CleanRL's measure: per run, the mean return of its last 100 (and last 10) training "
+         "episodes, with exploration noise; then the mean over runs with a 95% bootstrap interval and the sample "
+         "standard deviation (n - 1). Not comparable with the noise-free test returns above:\n\n"
+         "| arm | runs | last 100: mean [95% CI] | sd | last 10: mean [95% CI] | sd |\n"
          "| --- | --- | --- | --- | --- | --- |\n" +
          md;
 }
@@ -325,8 +381,10 @@ void Report::write(const fs::path& out) const {
   static const std::vector<std::string> goal_header = {
       "arm", "env", "goal_return", "finished", "reached", "reached_ci_low", "reached_ci_high", "first_median",
       "first_q25", "first_q75", "goal_episode_share", "warmup_episodes"};
-  static const std::vector<std::string> cmp_header = {"env", "arm_a", "arm_b", "differs_in", "p_a_beats_b",
-                                                      "ci_low", "ci_high", "runs_a", "runs_b"};
+  static const std::vector<std::string> cmp_header = {
+      "env",   "arm_a",          "arm_b",           "differs_in",        "p_a_beats_b", "ci_low", "ci_high",
+      "runs_a", "runs_b",        "pairs",           "mean_difference",   "mean_difference_ci_low",
+      "mean_difference_ci_high", "median_difference", "test", "p_value", "family", "p_holm", "survives_holm"};
   write_file_atomically((out / "runs.csv").string(), csv_text(runs_header, runs_rows_));
   write_file_atomically((out / "stats.csv").string(), csv_text(stats_header, stats_rows_));
   write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows_));
@@ -347,6 +405,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   r.slumps();
   r.goal();
   r.comparisons();
+  r.training_windows();
   r.blas_note();
   r.write(out);
   return r.markdown();

@@ -163,19 +163,94 @@ GoalStats goal_stats(const ArmRecords& records, double goal_return) {
   return s;
 }
 
+TrainingWindow training_window(const ArmRecords& arm, int window) {
+  TrainingWindow w;
+  w.window = window;
+  for (const auto& r : arm.runs) {
+    if (!r.finished || r.training_returns.empty()) continue;
+    const std::size_t n = std::min(r.training_returns.size(), static_cast<std::size_t>(window));
+    w.per_run.push_back(mean(std::vector<double>(r.training_returns.end() - static_cast<long>(n), r.training_returns.end())));
+  }
+  if (w.per_run.empty()) return w;
+  w.mean = mean(w.per_run);
+  double sq = 0;
+  for (double v : w.per_run) sq += (v - w.mean) * (v - w.mean);
+  w.sd = w.per_run.size() > 1 ? std::sqrt(sq / static_cast<double>(w.per_run.size() - 1)) : 0.0;
+  w.mean_ci = bootstrap_ci(w.per_run, mean, 0.95, kResamples, kBootstrapSeed);
+  return w;
+}
+
+SeedPairs seed_pairs(const ArmRecords& a, const ArmRecords& b) {
+  std::map<std::uint64_t, double> in_b;
+  for (const auto& r : b.runs)
+    if (r.finished) in_b[r.run->seed] = r.final_return;
+  SeedPairs pairs;
+  for (const auto& r : a.runs)
+    if (const auto it = in_b.find(r.run->seed); r.finished && it != in_b.end()) {
+      pairs.seeds.push_back(r.run->seed);
+      pairs.a.push_back(r.final_return);
+      pairs.b.push_back(it->second);
+    }
+  return pairs;
+}
+
+namespace {
+
+Comparison compare(std::size_t a, std::size_t b, std::string key, const std::vector<ArmRecords>& records) {
+  const std::vector<double> fa = records[a].finals(), fb = records[b].finals();
+  Comparison c;
+  c.a = a, c.b = b, c.key = std::move(key);
+  c.p = probability_of_improvement(fa, fb);
+  c.ci = probability_of_improvement_ci(fa, fb, 0.95, kResamples, kBootstrapSeed);
+  const SeedPairs pairs = seed_pairs(records[a], records[b]);
+  c.paired = pairs.seeds.size() >= 2;
+  if (c.paired) {
+    c.diff = paired_difference(pairs.a, pairs.b, 0.95, kResamples, kBootstrapSeed);
+    c.p_value = c.diff.p;
+  } else {
+    c.diff.mean = mean(fa) - mean(fb);
+    c.p_value = permutation_p(fa, fb, kResamples, kBootstrapSeed);
+  }
+  return c;
+}
+
+// Holm within each family: the primary comparisons, and all the others.
+void correct(std::vector<Comparison>& comparisons) {
+  for (const bool family : {true, false}) {
+    std::vector<double> p;
+    for (const auto& c : comparisons)
+      if (c.primary == family) p.push_back(c.p_value);
+    const std::vector<double> adjusted = holm_adjusted(p);
+    std::size_t i = 0;
+    for (auto& c : comparisons)
+      if (c.primary == family) c.p_holm = adjusted[i++];
+  }
+}
+
+}  // namespace
+
 std::vector<Comparison> compare_arms(const Study& study, const std::vector<ArmRecords>& records) {
   std::vector<Comparison> out;
+  const auto is_primary = [&](std::size_t a, std::size_t b) {
+    for (const auto& [i, j] : study.primary)
+      if ((static_cast<std::size_t>(i) == a && static_cast<std::size_t>(j) == b) ||
+          (static_cast<std::size_t>(i) == b && static_cast<std::size_t>(j) == a))
+        return true;
+    return false;
+  };
   for (std::size_t a = 0; a < study.arms.size(); ++a)
     for (std::size_t b = a + 1; b < study.arms.size(); ++b) {
-      const std::vector<double> fa = records[a].finals(), fb = records[b].finals();
-      if (study.arms[a].config.env != study.arms[b].config.env || fa.empty() || fb.empty()) continue;
+      if (study.arms[a].config.env != study.arms[b].config.env) continue;
+      if (records[a].finals().empty() || records[b].finals().empty()) continue;
       std::vector<std::string> keys;
       for (const auto& k : differing_keys(study.arms[a].config, study.arms[b].config))
         if (k != "episodes") keys.push_back(k);
-      if (keys.size() != 1) continue;
-      out.push_back({a, b, keys[0], probability_of_improvement(fa, fb),
-                     probability_of_improvement_ci(fa, fb, 0.95, kResamples, kBootstrapSeed)});
+      const bool primary = is_primary(a, b);
+      if (keys.size() != 1 && !primary) continue;
+      out.push_back(compare(a, b, keys.size() == 1 ? keys[0] : "", records));
+      out.back().primary = primary;
     }
+  correct(out);
   return out;
 }
 

@@ -45,6 +45,29 @@ double probability_of_improvement(const std::vector<double>& a, const std::vecto
 Interval probability_of_improvement_ci(const std::vector<double>& a, const std::vector<double>& b,
                                        double level = 0.95, int resamples = 10000, std::uint64_t seed = 0);
 
+// Two arms that share seeds, compared seed by seed: d_i = a_i - b_i over the pairs (a_i, b_i) of one
+// seed. The mean and median difference with percentile-bootstrap intervals (the pairs resampled), and
+// the two-sided sign-flip p-value of the mean: under "no difference" each d_i is as likely -d_i, so p is
+// the share of the 2^n sign patterns whose |mean| reaches the observed one. Exact up to
+// kExactSignFlipPairs pairs, else Monte Carlo over `resamples` patterns ((hits + 1) / (resamples + 1)).
+struct PairedDifference {
+  std::size_t pairs = 0;
+  double mean = 0, median = 0;
+  Interval mean_ci, median_ci;
+  double p = 1;
+  bool exact = false;  // p enumerated every sign pattern
+};
+inline constexpr std::size_t kExactSignFlipPairs = 20;
+PairedDifference paired_difference(const std::vector<double>& a, const std::vector<double>& b, double level = 0.95,
+                                   int resamples = 10000, std::uint64_t seed = 0);
+// Two arms without shared seeds: the two-sided permutation p-value of mean(a) - mean(b), Monte Carlo
+// over `resamples` relabellings ((hits + 1) / (resamples + 1)).
+double permutation_p(const std::vector<double>& a, const std::vector<double>& b, int resamples = 10000,
+                     std::uint64_t seed = 0);
+// Holm's step-down adjustment of a family of p-values, in their order: the i-th smallest p becomes
+// max over j <= i of min(1, (m - j + 1) p_(j)). A test survives at level alpha where its adjusted p < alpha.
+std::vector<double> holm_adjusted(const std::vector<double>& p);
+
 inline constexpr double kNever = std::numeric_limits<double>::infinity();
 
 // Slumps (REPRODUCTION.md, "Slumps"), read from a run's noise-free test means in training order. Once a

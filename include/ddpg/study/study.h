@@ -73,6 +73,9 @@ struct Study {
   std::vector<std::uint64_t> seeds;
   std::vector<StudyArm> arms;
   std::vector<StudyRun> runs;
+  // [comparisons] primary = [["arm A", "arm B"], ...]: the comparisons the study was designed for, as arm
+  // indices. The report corrects them (Holm) as one family and every other comparison as another.
+  std::vector<std::pair<int, int>> primary;
 };
 
 // Parses and expands a study file; every run's config is validated. Errors

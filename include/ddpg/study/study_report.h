@@ -81,14 +81,39 @@ struct GoalStats {
 };
 GoalStats goal_stats(const ArmRecords& arm, double goal_return);
 
+// CleanRL's kind of number: the mean return of a run's last `window` training episodes (with
+// exploration noise; fewer where the run has fewer), over the arm's finished runs.
+struct TrainingWindow {
+  int window = 0;
+  std::vector<double> per_run;  // finished runs, in seed order
+  double mean = 0, sd = 0;      // sd: sample (n - 1), as published tables give it
+  Interval mean_ci;             // percentile bootstrap over seeds
+};
+TrainingWindow training_window(const ArmRecords& arm, int window);
+
 // Two arms on one env that differ in one config key (the episode budget aside: the report trained
-// MountainCar Gauss for 100 episodes), their final returns compared.
+// MountainCar Gauss for 100 episodes), or that the study file names as a primary comparison, their final
+// returns compared. Where both arms finished seeds they share (a study's arms share its seeds: the same
+// env starts and noise draws), the comparison is paired by seed over those seeds (at least 2); otherwise
+// unpaired, over every finished run.
 struct Comparison {
   std::size_t a = 0, b = 0;  // arm indices
-  std::string key;           // the key they differ in
+  std::string key;           // the key they differ in ("" where they differ in more: a primary comparison)
   double p = 0.5;            // P(a random run of a beats a random run of b), ties half
   Interval ci;               // bootstrap, seeds resampled within each arm
+  bool paired = false;
+  PairedDifference diff;     // paired: per-seed a - b; unpaired: mean(a) - mean(b) in diff.mean, no interval
+  double p_value = 1;        // two-sided: sign-flip (paired) or permutation (unpaired), of the mean difference
+  bool primary = false;      // named in the study file's [comparisons]
+  double p_holm = 1;         // Holm-adjusted within its family (primary, or every other comparison)
+  bool survives() const { return p_holm < 0.05; }
 };
+// The seeds that both arms finished, and their final returns in that seed order.
+struct SeedPairs {
+  std::vector<std::uint64_t> seeds;
+  std::vector<double> a, b;
+};
+SeedPairs seed_pairs(const ArmRecords& a, const ArmRecords& b);
 std::vector<Comparison> compare_arms(const Study& study, const std::vector<ArmRecords>& records);
 
 }  // namespace ddpg::report
