@@ -191,3 +191,37 @@ TEST(PairedStatistics, HolmStepDownByHand) {
   EXPECT_DOUBLE_EQ(ddpg::holm_adjusted({0.6, 0.9})[1], 1.0);  // capped at 1
   EXPECT_TRUE(ddpg::holm_adjusted({}).empty());
 }
+
+namespace ddpg {
+namespace {
+
+// The relative rule by hand: best so far -150, then -280 is more than 100 below it (a slump), -190 is
+// within 50 of -150 (recovered, 20 episodes later); -330 after a best of -140 begins the second, never
+// recovered.
+TEST(SlumpRules, RelativeToTheRunsOwnBest) {
+  const std::vector<TestPoint> points = {{10, -400}, {20, -150}, {30, -280}, {40, -240}, {50, -190},
+                                         {60, -140}, {70, -330}};
+  const Slumps s = find_relative_slumps(points, 100);
+  EXPECT_TRUE(s.reached);
+  EXPECT_EQ(s.count, 2);
+  ASSERT_EQ(s.recoveries.size(), 1u);
+  EXPECT_DOUBLE_EQ(s.recoveries[0], 20);
+  EXPECT_TRUE(s.ends_in_slump);
+  // A run that only improves never slumps, however low it starts.
+  EXPECT_EQ(find_relative_slumps({{1, -1500}, {2, -900}, {3, -200}}, 100).count, 0);
+  EXPECT_FALSE(find_relative_slumps({}, 100).reached);
+}
+
+TEST(SlumpRules, MovingMeanOfTrainingReturns) {
+  const auto p = moving_mean_points({1, 2, 3, 4, 5}, 3);
+  ASSERT_EQ(p.size(), 3u);
+  EXPECT_DOUBLE_EQ(p[0].episodes, 3);
+  EXPECT_DOUBLE_EQ(p[0].mean, 2);
+  EXPECT_DOUBLE_EQ(p[2].episodes, 5);
+  EXPECT_DOUBLE_EQ(p[2].mean, 4);
+  EXPECT_TRUE(moving_mean_points({1, 2}, 3).empty());
+  EXPECT_THROW(moving_mean_points({1}, 0), Error);
+}
+
+}  // namespace
+}  // namespace ddpg

@@ -191,6 +191,33 @@ TEST(StudyReport, PrimaryComparisonsMustNameArmsOfTheStudy) {
   EXPECT_NE(error("[comparisons]\nfamily = 1\n").find("'family'"), std::string::npos);
 }
 
+// The grid's middle cell is the rule itself; lowering the level lets more runs reach it.
+TEST(StudyReport, SlumpGridAroundTheRule) {
+  Fixture f;
+  f.records[0].runs[0].test_points = {{10, -250}, {20, -450}, {30, -250}};  // reaches -300, slumps below -400
+  f.records[0].runs[1].test_points = {{10, -320}, {20, -330}};             // reaches only levels <= -320
+  f.records[0].runs[2].test_points = {{10, -200}, {20, -200}};
+  f.records[0].runs[3].test_points = {{10, -900}};
+  const SlumpRule rule{-300, 100};
+  const auto grid = slump_grid(f.records[0], rule);
+  ASSERT_EQ(grid.size(), 20u);
+  const SlumpGridCell& middle = grid[2 * 4 + 1];  // k = 0, drop x 1
+  EXPECT_DOUBLE_EQ(middle.rule.level, -300);
+  EXPECT_DOUBLE_EQ(middle.rule.drop, 100);
+  const SlumpStats s = slump_stats(f.records[0], rule);
+  EXPECT_EQ(middle.reached, s.reached);
+  EXPECT_EQ(middle.slumping, s.slumping);
+  EXPECT_EQ(s.reached, 2);
+  EXPECT_EQ(s.slumping, 1);
+  EXPECT_EQ(grid[0].reached, 3);  // level -400: run 1 reaches it too
+  EXPECT_DOUBLE_EQ(grid[0].rule.drop, 50);
+  // On the training returns' moving mean, and relative to each run's best.
+  f.records[0].runs[0].training_returns = std::vector<double>(10, -250);
+  for (int i = 0; i < 10; ++i) f.records[0].runs[0].training_returns.push_back(-600);
+  EXPECT_EQ(training_slump_stats(f.records[0], rule).slumping, 1);
+  EXPECT_EQ(relative_slump_stats(f.records[0], 100).slumping, 1);  // run 0: -450 is 200 below its best
+}
+
 // CleanRL's number: the mean of each run's last N training returns, then over runs.
 TEST(StudyReport, TrainingWindowsAverageEachRunsLastEpisodes) {
   Fixture f;

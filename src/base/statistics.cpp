@@ -207,4 +207,39 @@ Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule) 
   return s;
 }
 
+Slumps find_relative_slumps(const std::vector<TestPoint>& points, double drop) {
+  Slumps s;
+  bool in_slump = false;
+  double started = 0, best = -kNever, best_at_start = 0;
+  for (const TestPoint& p : points) {
+    s.reached = true;
+    if (in_slump) {
+      if (p.mean >= best_at_start - drop / 2) {
+        in_slump = false;
+        s.recoveries.push_back(p.episodes - started);
+      }
+    } else if (p.mean < best - drop) {
+      in_slump = true;
+      started = p.episodes;
+      best_at_start = best;
+      ++s.count;
+    }
+    best = std::max(best, p.mean);
+  }
+  s.ends_in_slump = in_slump;
+  return s;
+}
+
+std::vector<TestPoint> moving_mean_points(const std::vector<double>& returns, int window) {
+  std::vector<TestPoint> points;
+  if (window < 1) throw Error("moving mean over fewer than one episode");
+  const auto w = static_cast<std::size_t>(window);
+  for (std::size_t end = w; end <= returns.size(); ++end) {
+    double sum = 0;  // summed afresh: a running sum would drift from the window's own mean
+    for (std::size_t e = end - w; e < end; ++e) sum += returns[e];
+    points.push_back({static_cast<double>(end), sum / static_cast<double>(w)});
+  }
+  return points;
+}
+
 }  // namespace ddpg

@@ -79,7 +79,7 @@ std::string default_out(const Study& study) { return "runs/study-" + study.name;
 
 int report(const Study& study, const std::string& out, bool figures) {
   std::cout << "\n" << write_study_report(study, out);
-  std::cout << fmt::format("\nwritten: {0}/stats.md, stats.csv, stats.json, comparisons.csv, slumps.csv, runs.csv\n", out);
+  std::cout << fmt::format("\nwritten: {0}/stats.md, stats.csv, stats.json, comparisons.csv, slumps.csv, slump_rules.csv, slump_grid.csv, goal.csv, runs.csv\n", out);
   if (figures && make_figures(out)) std::cout << fmt::format("figures: {}/figures/\n", out);
   return 0;
 }

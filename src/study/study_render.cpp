@@ -42,6 +42,7 @@ class Report {
   void header();
   void arm(std::size_t a);
   void slumps();
+  void slump_rules();
   void goal();
   void comparisons();
   void training_windows();
@@ -54,7 +55,7 @@ class Report {
 
   const Study& study_;
   const std::vector<ArmRecords>& records_;
-  Rows runs_rows_, stats_rows_, cmp_rows_, slump_rows_, goal_rows_;
+  Rows runs_rows_, stats_rows_, cmp_rows_, slump_rows_, goal_rows_, rule_rows_, grid_rows_;
   nlohmann::json json_;
   std::string md_;
 };
@@ -231,6 +232,63 @@ void Report::slumps() {
 }
 
 // The goal, per arm with a goal return: how many runs ever reached it in training, and when first.
+// The slump share is not one threshold's: beside the fixed rule, one relative to each run's own best test
+// mean, the fixed rule on the training returns (the report's words were about training rewards), and
+// the fixed rule over a grid of levels and drops (slump_grid.csv; in stats.md for up to 6 arms).
+void Report::slump_rules() {
+  std::string md, grid_md;
+  std::size_t arms_with_rules = 0;
+  for (std::size_t a = 0; a < study_.arms.size(); ++a) arms_with_rules += study_.arms[a].slump && !records_[a].finals().empty();
+  for (std::size_t a = 0; a < study_.arms.size(); ++a) {
+    const StudyArm& arm = study_.arms[a];
+    if (!arm.slump || records_[a].finals().empty()) continue;
+    const SlumpRule& rule = *arm.slump;
+    const std::pair<std::string, SlumpStats> rules[] = {
+        {"test, fixed", slump_stats(records_[a], rule)},
+        {"test, relative", relative_slump_stats(records_[a], rule.drop)},
+        {fmt::format("training, fixed, {}-episode mean", kTrainingSlumpWindow), training_slump_stats(records_[a], rule)}};
+    std::string cells;
+    for (const auto& [name, st] : rules) {
+      const std::string share = st.reached > 0 ? percent_text(st.slumping, static_cast<std::size_t>(st.reached), st.slumping_ci)
+                                               : "none reached";
+      const std::string recovery = st.recoveries.empty() ? "-" : episodes_text(median(st.recoveries));
+      cells += fmt::format(" {}; recovery median {} |", share, recovery);
+      rule_rows_.push_back({arm.name, arm.config.env, name, format_number(st.rule.level), format_number(st.rule.drop),
+                            std::to_string(st.finished), std::to_string(st.reached), std::to_string(st.slumping),
+                            st.reached > 0 ? format_number(st.slumping_ci.low) : "",
+                            st.reached > 0 ? format_number(st.slumping_ci.high) : "",
+                            st.recoveries.empty() ? "" : format_number(median(st.recoveries))});
+    }
+    md += fmt::format("| {} |{}\n", arm.name, cells);
+    std::map<double, std::string> by_level;
+    for (const SlumpGridCell& c : slump_grid(records_[a], rule)) {
+      grid_rows_.push_back({arm.name, arm.config.env, format_number(c.rule.level), format_number(c.rule.drop),
+                            std::to_string(c.reached), std::to_string(c.slumping),
+                            c.reached > 0 ? format_number(static_cast<double>(c.slumping) / c.reached) : ""});
+      by_level[c.rule.level] += c.reached > 0 ? fmt::format(" {}/{} |", c.slumping, c.reached) : " - |";
+    }
+    if (arms_with_rules <= 6)
+      for (const auto& [level, row] : by_level)
+        grid_md += fmt::format("| {} | {:g} | {:g} |{}\n", arm.name, rule.drop, level, row);
+  }
+  if (md.empty()) return;
+  md_ += fmt::format(
+      "\nThe slump share under three rules, of the runs that reached each rule's level (95% Wilson intervals): the "
+      "fixed rule above on the test means; relative, on the test means: a point more than the rule's drop below "
+      "the run's best test mean so far begins a slump, which recovers at the first point within half the drop of "
+      "that best (every run that tested counts as reached); and the fixed rule on the {}-episode moving mean of the "
+      "training returns (with exploration noise), one point per episode. Recovery in training episodes:\n\n"
+      "| arm | test, fixed rule | test, relative rule | training returns, fixed rule |\n| --- | --- | --- | --- |\n",
+      kTrainingSlumpWindow);
+  md_ += md;
+  if (grid_md.empty()) return;
+  md_ += "\nThe fixed rule over a grid (slump_grid.csv): runs slumping of runs reaching the level, for levels "
+         "around the rule's (in steps of half its drop D) and drops of 0.5, 1, 1.5 and 2 times D:\n\n"
+         "| arm | rule's drop D | level | drop 0.5 D | drop D | drop 1.5 D | drop 2 D |\n"
+         "| --- | --- | --- | --- | --- | --- | --- |\n";
+  md_ += grid_md;
+}
+
 void Report::goal() {
   std::string md;
   for (std::size_t a = 0; a < study_.arms.size(); ++a) {
@@ -390,6 +448,11 @@ void Report::write(const fs::path& out) const {
   write_file_atomically((out / "comparisons.csv").string(), csv_text(cmp_header, cmp_rows_));
   write_file_atomically((out / "slumps.csv").string(), csv_text(slump_header, slump_rows_));
   write_file_atomically((out / "goal.csv").string(), csv_text(goal_header, goal_rows_));
+  static const std::vector<std::string> rule_header = {"arm",     "env",      "rule",     "level",       "drop", "finished",
+                                                       "reached", "slumping", "ci_low",   "ci_high",     "recovery_median"};
+  static const std::vector<std::string> grid_header = {"arm", "env", "level", "drop", "reached", "slumping", "share"};
+  write_file_atomically((out / "slump_rules.csv").string(), csv_text(rule_header, rule_rows_));
+  write_file_atomically((out / "slump_grid.csv").string(), csv_text(grid_header, grid_rows_));
   write_file_atomically((out / "stats.json").string(), json_.dump(2) + "\n");
   write_file_atomically((out / "stats.md").string(), md_);
 }
@@ -403,6 +466,7 @@ std::string write_study_report(const Study& study, const std::string& out_dir) {
   r.header();
   for (std::size_t a = 0; a < study.arms.size(); ++a) r.arm(a);
   r.slumps();
+  r.slump_rules();
   r.goal();
   r.comparisons();
   r.training_windows();

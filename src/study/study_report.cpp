@@ -120,13 +120,17 @@ ArmStats arm_stats(const ArmRecords& records) {
   return s;
 }
 
-SlumpStats slump_stats(const ArmRecords& records, const SlumpRule& rule) {
+namespace {
+
+// Slumps of each finished run as `find` reads them, tallied over the runs that reached the rule's level.
+template <typename Find>
+SlumpStats tally_slumps(const ArmRecords& records, const SlumpRule& rule, Find&& find) {
   SlumpStats s;
   s.rule = rule;
   for (const auto& r : records.runs) {
     if (!r.finished) continue;
     ++s.finished;
-    const Slumps slumps = find_slumps(r.test_points, rule);
+    const Slumps slumps = find(r);
     if (!slumps.reached) continue;
     ++s.reached;
     s.slumping += slumps.count > 0;
@@ -139,6 +143,33 @@ SlumpStats slump_stats(const ArmRecords& records, const SlumpRule& rule) {
     s.ending_ci = wilson_interval(s.ending, s.reached);
   }
   return s;
+}
+
+}  // namespace
+
+SlumpStats slump_stats(const ArmRecords& records, const SlumpRule& rule) {
+  return tally_slumps(records, rule, [&](const RunRecord& r) { return find_slumps(r.test_points, rule); });
+}
+
+SlumpStats relative_slump_stats(const ArmRecords& records, double drop) {
+  return tally_slumps(records, {0, drop}, [&](const RunRecord& r) { return find_relative_slumps(r.test_points, drop); });
+}
+
+SlumpStats training_slump_stats(const ArmRecords& records, const SlumpRule& rule) {
+  return tally_slumps(records, rule, [&](const RunRecord& r) {
+    return find_slumps(moving_mean_points(r.training_returns, kTrainingSlumpWindow), rule);
+  });
+}
+
+std::vector<SlumpGridCell> slump_grid(const ArmRecords& records, const SlumpRule& rule) {
+  std::vector<SlumpGridCell> cells;
+  for (int k = -2; k <= 2; ++k)
+    for (double f : {0.5, 1.0, 1.5, 2.0}) {
+      const SlumpRule r{rule.level + k * rule.drop / 2, rule.drop * f};
+      const SlumpStats s = slump_stats(records, r);
+      cells.push_back({r, s.reached, s.slumping});
+    }
+  return cells;
 }
 
 GoalStats goal_stats(const ArmRecords& records, double goal_return) {

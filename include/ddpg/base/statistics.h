@@ -87,5 +87,12 @@ struct Slumps {
   bool ends_in_slump = false;      // the last test point lies in a slump not recovered
 };
 Slumps find_slumps(const std::vector<TestPoint>& points, const SlumpRule& rule);
+// Relative to the run's own level: a point more than `drop` below the best mean so far begins a slump
+// (reached: the run has a first point); it recovers at the next point within drop / 2 of that best.
+Slumps find_relative_slumps(const std::vector<TestPoint>& points, double drop);
+// A training curve as points for the rules above: the mean of each `window` consecutive training returns
+// ending at episode e (from e = window on), one point per episode, so that one episode's start does not
+// make or end a slump.
+std::vector<TestPoint> moving_mean_points(const std::vector<double>& returns, int window);
 
 }  // namespace ddpg

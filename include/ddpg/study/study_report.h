@@ -70,6 +70,18 @@ struct SlumpStats {
   Interval slumping_ci, ending_ci;  // Wilson, of the runs that reached the level
 };
 SlumpStats slump_stats(const ArmRecords& arm, const SlumpRule& rule);
+// The same tally under the rule relative to each run's best test mean so far (find_relative_slumps; the
+// rule's level unused), and under the fixed rule on the 10-episode moving mean of the training returns.
+SlumpStats relative_slump_stats(const ArmRecords& arm, double drop);
+inline constexpr int kTrainingSlumpWindow = 10;
+SlumpStats training_slump_stats(const ArmRecords& arm, const SlumpRule& rule);
+// The share of slumping runs over a grid of fixed rules around `rule`: levels rule.level + k drop / 2
+// (k = -2..2) and drops rule.drop x (0.5, 1, 1.5, 2).
+struct SlumpGridCell {
+  SlumpRule rule;
+  int reached = 0, slumping = 0;
+};
+std::vector<SlumpGridCell> slump_grid(const ArmRecords& arm, const SlumpRule& rule);
 
 // The goal in training: the runs that ever reached it (a training return above `goal_return`), and when.
 struct GoalStats {
