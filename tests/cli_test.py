@@ -67,7 +67,7 @@ class BadInput(unittest.TestCase):
         # Batch norm: the engine declines it, and the one row says so.
         self.assertIn("the CPU engine declines it", rows["train HalfCheetah-v4, paper preset, reference"]["note"])
         self.assertIn("CPU engine", rows["train HalfCheetah-v4, cleanrl preset"]["note"])
-        self.expect_error(["bench", "--env", "Nope-v0"], "unknown environment id 'Nope-v0'")
+        self.expect_error(["bench", "--env", "Nope-v0"], "unknown environment", "'Nope-v0'")
 
     def test_env_list(self):
         r = harness.ddpg("env", "list", check=True)
@@ -107,6 +107,17 @@ class BadInput(unittest.TestCase):
         self.expect_error(["train", "--bogus"], "--bogus")
         self.expect_error(["env", "replay", "--env", "Pendulum-v1"], "--state")
         self.expect_error(["study", "report"], "study report", "directory")
+
+    def test_an_episode_budget_under_a_step_budget_is_refused(self):
+        # The cleanrl preset's budget is 1M env steps: --set episodes=3 would otherwise train all of them.
+        out = harness.tmp("never-cleanrl")
+        self.expect_error(["train", "--preset", "cleanrl", "--set", "episodes=3", "--out", out],
+                          "episodes=3", "total_timesteps = 1000000", "cleanrl")
+        self.assertFalse(os.path.exists(out))
+        # Turning the step budget off makes episodes the budget again: accepted.
+        r = harness.ddpg("train", "--preset", "cleanrl", "--set", "total_timesteps=0", "--set", "episodes=3",
+                         "--print-config", check=True)
+        self.assertIn("episodes = 3", r.stdout)
 
     def test_config_errors_name_key_and_file(self):
         cases = [

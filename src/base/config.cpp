@@ -290,6 +290,17 @@ Config load_config_file(const std::string& path) {
   return c;
 }
 
+void check_overrides_take_effect(const Config& config, const std::vector<std::string>& assignments) {
+  for (const auto& a : assignments) {
+    const std::string key = a.substr(0, a.find('='));
+    if (key == "episodes" && config.total_timesteps > 0)
+      throw UsageError(fmt::format("--set {}: has no effect, the budget is total_timesteps = {} env steps{}; set "
+                                   "total_timesteps instead (or also total_timesteps=0 to train by episodes)",
+                                   a, config.total_timesteps,
+                                   config.preset.empty() ? "" : " (the " + config.preset + " preset's)"));
+  }
+}
+
 void apply_override(Config& config, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)

@@ -200,6 +200,7 @@ int train_group_file(const TrainArgs& args, const std::string& group_file) {
   std::vector<GroupRun> runs = read_group_file(group_file);
   for (auto& r : runs) {
     for (const auto& o : args.overrides) apply_override(r.config, o);
+    check_overrides_take_effect(r.config, args.overrides);
     if (!args.device.empty()) r.config.device = args.device;
   }
   return run_group_command(std::move(runs), group_file);
@@ -229,6 +230,7 @@ Config config_of(const TrainArgs& args) {
   if (args.seed >= 0) config.seed = static_cast<std::uint64_t>(args.seed);
   if (!args.device.empty()) config.device = args.device;
   validate(config, args.overrides.empty() ? source : source + " with --set");
+  check_overrides_take_effect(config, args.overrides);
   return config;
 }
 

@@ -96,6 +96,10 @@ void apply_toml(Config& config, const std::string& toml_text, const std::string&
 Config load_config_file(const std::string& path);
 // One `key=value` override (value in TOML syntax or bare: 0.99, true, ou, 256,64).
 void apply_override(Config& config, const std::string& assignment);
+// Refuses (UsageError, one line) an override that the final config ignores: `episodes` where
+// total_timesteps > 0 makes the budget env steps (the cleanrl preset's 1M), so that a user's
+// --set episodes=3 is not silently a 1M-step run.
+void check_overrides_take_effect(const Config& config, const std::vector<std::string>& assignments);
 
 // Checks ranges and names; throws UsageError naming the key and `source`.
 void validate(const Config& config, const std::string& source);
