@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A study's records: what `ddpg study report` reads and what `ddpg study` needs to count a run as finished
-# (study.toml, and each run's config.toml, summary.json, eval.csv and episodes.csv), without the policies and
+# (study.toml, and each run's config.toml, summary.json, eval.csv, episodes.csv and probe.csv where the run
+# probed its critic), without the policies and
 # checkpoints (about 16 KB a run instead of 2 MB). Kept beside a study's tables (docs/study/NAME/records.tar.xz),
 # they let anyone recompute the statistics, and let another machine extend the study to more seeds or arms
 # without training again the runs that finished (restore, then `ddpg study --config ... --out DIR`).
@@ -18,7 +19,7 @@ case "$1" in
     (cd "$2" && echo study.toml &&
        find runs -name summary.json | sort | while read -r s; do
          d=$(dirname "$s")
-         for f in config.toml summary.json eval.csv episodes.csv; do [ -f "$d/$f" ] && echo "$d/$f"; done
+         for f in config.toml summary.json eval.csv episodes.csv probe.csv; do [ -f "$d/$f" ] && echo "$d/$f"; done
        done) > "$list"
     tar -C "$2" -cJf "$3" --owner=0 --group=0 --sort=name -T "$list"
     echo "study_records.sh: $(grep -c summary.json "$list") finished runs of $2 in $3 ($(du -h "$3" | cut -f1))"
