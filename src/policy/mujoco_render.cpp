@@ -35,6 +35,7 @@ class Renderer {
     model_ = mj_copyModel(nullptr, model);
     model_->vis.global.offwidth = width;
     model_->vis.global.offheight = height;
+    scratch_ = mj_makeData(model_);
     mjv_defaultOption(&option_);
     mjv_defaultScene(&scene_);
     mjr_defaultContext(&gl_);
@@ -54,6 +55,7 @@ class Renderer {
     make_current();
     mjr_freeContext(&gl_);
     mjv_freeScene(&scene_);
+    mj_deleteData(scratch_);
     mj_deleteModel(model_);
     OSMesaDestroyContext(context_);
   }
@@ -64,7 +66,9 @@ class Renderer {
 
   void draw(const mjData* data, std::uint8_t* rgb) {
     make_current();
-    mjv_updateScene(model_, const_cast<mjData*>(data), &option_, nullptr, &camera_, mjCAT_ALL, &scene_);
+    // The scene is built from the renderer's own copy: mjv_updateScene takes a mutable mjData.
+    mj_copyData(scratch_, model_, data);
+    mjv_updateScene(model_, scratch_, &option_, nullptr, &camera_, mjCAT_ALL, &scene_);
     const mjrRect viewport{0, 0, width_, height_};
     mjr_render(viewport, &scene_, &gl_);
     std::vector<std::uint8_t> bottom_up(static_cast<std::size_t>(width_) * height_ * 3);
@@ -83,6 +87,7 @@ class Renderer {
   std::vector<unsigned char> buffer_;
   OSMesaContext context_ = nullptr;
   mjModel* model_ = nullptr;
+  mjData* scratch_ = nullptr;  // the frame's copy of the env's data
   mjvScene scene_{};
   mjvCamera camera_{};
   mjvOption option_{};

@@ -252,7 +252,8 @@ void Policy::act(const float* observation, double* action) {
   for (std::int64_t i = 0; i < metadata_.observation_size; ++i)
     if (!std::isfinite(observation[i]))
       throw Error(fmt::format("observation[{}] is {}, not a finite number", i, observation[i]));
-  const auto obs = torch::from_blob(const_cast<float*>(observation), {metadata_.observation_size}, torch::kFloat32);
+  const auto obs = torch::empty({metadata_.observation_size}, torch::kFloat32);  // a copy: the caller's is const
+  std::copy_n(observation, metadata_.observation_size, obs.data_ptr<float>());
   const auto y = forward(obs).to(torch::kCPU, torch::kFloat64).contiguous();
   std::copy_n(y.data_ptr<double>(), y.numel(), action);
 }

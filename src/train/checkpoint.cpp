@@ -27,10 +27,11 @@ CheckpointPart env_part(const std::string& name, Env& env) {
             a.write("elapsed_steps", c10::IValue(static_cast<std::int64_t>(env.elapsed_steps())));
             a.write("rng", c10::IValue(env.generator_state()));
             const std::string sim = env.simulator_data();
-            if (!sim.empty())  // as bytes: MuJoCo's data holds doubles and ints side by side
-              a.write("simulator", torch::from_blob(const_cast<char*>(sim.data()), {static_cast<std::int64_t>(sim.size())},
-                                                     torch::kUInt8).clone(),
-                      /*is_buffer=*/true);
+            if (!sim.empty()) {  // as bytes: MuJoCo's data holds doubles and ints side by side
+              auto bytes = torch::empty({static_cast<std::int64_t>(sim.size())}, torch::kUInt8);
+              std::copy(sim.begin(), sim.end(), reinterpret_cast<char*>(bytes.data_ptr<std::uint8_t>()));
+              a.write("simulator", bytes, /*is_buffer=*/true);
+            }
           },
           [&env](torch::serialize::InputArchive& a) {
             torch::Tensor state;

@@ -29,7 +29,8 @@ std::shared_ptr<const mjModel> load_model(const std::string& path) {
   char error[1000] = "";
   mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof error);
   if (!m) throw std::runtime_error("MuJoCo " + std::string(mj_versionString()) + " cannot load '" + path + "': " + error);
-  std::shared_ptr<const mjModel> shared(m, [](const mjModel* p) { mj_deleteModel(const_cast<mjModel*>(p)); });
+  const std::shared_ptr<mjModel> owned(m, mj_deleteModel);  // deleted as the mutable model it was loaded as
+  std::shared_ptr<const mjModel> shared = owned;
   cache[path] = shared;
   return shared;
 }
