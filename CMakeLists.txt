@@ -88,6 +88,7 @@ add_library(ddpg_base SHARED
   src/base/group_file.cpp
   src/base/process.cpp
   src/base/run_files.cpp
+  src/base/tensorboard.cpp
   src/base/run_summary.cpp
   src/base/statistics.cpp)
 add_library(ddpg::base ALIAS ddpg_base)

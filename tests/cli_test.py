@@ -112,7 +112,7 @@ class BadInput(unittest.TestCase):
         # The cleanrl preset's budget is 1M env steps: --set episodes=3 would otherwise train all of them.
         out = harness.tmp("never-cleanrl")
         self.expect_error(["train", "--preset", "cleanrl", "--set", "episodes=3", "--out", out],
-                          "episodes=3", "total_timesteps = 1000000", "cleanrl")
+                          "episodes=3", "total_timesteps = 1000000")
         self.assertFalse(os.path.exists(out))
         # Turning the step budget off makes episodes the budget again: accepted.
         r = harness.ddpg("train", "--preset", "cleanrl", "--set", "total_timesteps=0", "--set", "episodes=3",

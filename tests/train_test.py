@@ -23,6 +23,64 @@ def without_wall(path):
     return rows
 
 
+def crc32c(data):
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
+    return crc ^ 0xFFFFFFFF
+
+
+def masked(crc):
+    return (((crc >> 15) | (crc << 17)) + 0xA282EAD8) & 0xFFFFFFFF
+
+
+def tfrecords(path):
+    """Each record's data, after checking its length's and its data's masked CRC-32C."""
+    import struct
+    with open(path, "rb") as f:
+        blob = f.read()
+    out, i = [], 0
+    while i < len(blob):
+        header = blob[i:i + 8]
+        (n,) = struct.unpack("<Q", header)
+        (length_crc,) = struct.unpack("<I", blob[i + 8:i + 12])
+        assert length_crc == masked(crc32c(header)), f"length checksum of the record at byte {i}"
+        data = blob[i + 12:i + 12 + n]
+        (data_crc,) = struct.unpack("<I", blob[i + 12 + n:i + 16 + n])
+        assert data_crc == masked(crc32c(data)), f"data checksum of the record at byte {i}"
+        out.append(data)
+        i += 16 + n
+    assert i == len(blob), "a truncated record at the end"
+    return out
+
+
+def parse_event(data):
+    """tensorflow.Event (event.proto's fields that TensorBoard's scalars use), parsed by protobuf."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    if not hasattr(parse_event, "cls"):
+        f = descriptor_pb2.FileDescriptorProto(name="event_subset.proto", package="tensorflow", syntax="proto3")
+        value = f.message_type.add(name="Value")
+        value.field.add(name="tag", number=1, type=9, label=1)
+        value.field.add(name="simple_value", number=2, type=2, label=1)
+        summary = f.message_type.add(name="Summary")
+        summary.field.add(name="value", number=1, type=11, label=3, type_name=".tensorflow.Value")
+        event = f.message_type.add(name="Event")
+        event.field.add(name="wall_time", number=1, type=1, label=1)
+        event.field.add(name="step", number=2, type=3, label=1)
+        event.field.add(name="file_version", number=3, type=9, label=1)
+        event.field.add(name="summary", number=5, type=11, label=1, type_name=".tensorflow.Summary")
+        pool = descriptor_pool.DescriptorPool()
+        pool.Add(f)
+        desc = pool.FindMessageTypeByName("tensorflow.Event")
+        get = getattr(message_factory, "GetMessageClass", None)
+        parse_event.cls = get(desc) if get else message_factory.MessageFactory(pool).GetPrototype(desc)
+    e = parse_event.cls()
+    e.ParseFromString(data)
+    return e
+
+
 class Train(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -75,6 +133,36 @@ class Train(unittest.TestCase):
         self.assertFalse(os.path.exists(os.path.join(self.run_a, "probe.csv")))
         summary = json.load(open(os.path.join(run, "summary.json")))
         self.assertEqual(len(summary["final_test_returns"]), 5)
+
+    def test_tensorboard_event_files_decode_to_the_csvs(self):
+        # tensorboard = true: TFRecord framing with masked CRC-32C checksums, Events that protobuf's own
+        # parser reads (descriptors built here from event.proto's field numbers), CleanRL's scalar names,
+        # and values that are the CSVs' rows. The training is the same as without.
+        run = harness.tmp("run_tb")
+        harness.ddpg("train", *SHORT, "--seed", "7", "--set", "tensorboard=true", "--out", run, check=True)
+        self.assertEqual(without_wall(os.path.join(run, "episodes.csv")),
+                         without_wall(os.path.join(self.run_a, "episodes.csv")))
+        files = os.listdir(os.path.join(run, "tensorboard"))
+        self.assertEqual(len(files), 1)
+        self.assertTrue(files[0].startswith("events.out.tfevents."), files[0])
+        events = [parse_event(data) for data in tfrecords(os.path.join(run, "tensorboard", files[0]))]
+        self.assertEqual(events[0].file_version, "brain.Event:2")
+        scalars = {}
+        for e in events[1:]:
+            for v in e.summary.value:
+                scalars.setdefault(v.tag, []).append((e.step, v.simple_value))
+        self.assertEqual(set(scalars), {"charts/episodic_return", "charts/episodic_length", "charts/SPS",
+                                        "losses/qf1_loss", "losses/qf1_values", "losses/actor_loss",
+                                        "eval/episodic_return"})
+        episodes = read_csv(os.path.join(run, "episodes.csv"))
+        self.assertEqual([s for s, _ in scalars["charts/episodic_return"]], [int(r["total_steps"]) for r in episodes])
+        for (_, got), r in zip(scalars["charts/episodic_return"], episodes):
+            self.assertAlmostEqual(got, float(r["return"]), delta=abs(float(r["return"])) * 1e-6)  # float32
+        for (_, got), r in zip(scalars["losses/qf1_loss"], episodes):
+            self.assertAlmostEqual(got, float(r["critic_loss"]), delta=abs(float(r["critic_loss"])) * 1e-6)
+        evals = read_csv(os.path.join(run, "eval.csv"))
+        self.assertEqual(len(scalars["eval/episodic_return"]), len(evals))
+        self.assertFalse(os.path.exists(os.path.join(self.run_a, "tensorboard")))
 
     def test_the_start_line_states_the_budget_and_the_warm_up(self):
         cases = [([], "2 episodes (+2 random warm-up episodes)"),

@@ -48,6 +48,7 @@ const std::vector<Field>& fields() {
       {"checkpoint_every", &Config::checkpoint_every, "write a checkpoint every K training episodes (0: only at the end)", "ours"},
       {"keep_checkpoints", &Config::keep_checkpoints, "how many recent checkpoints to keep", "ours"},
       {"keep_best", &Config::keep_best, "also keep the policy of the best test mean: agent_best.pt, actor_best.pt", "ours"},
+      {"tensorboard", &Config::tensorboard, "also write TensorBoard event files into RUN/tensorboard/ as training goes, with CleanRL's scalar names (charts/episodic_return, charts/SPS, losses/qf1_loss, losses/actor_loss, losses/qf1_values)", "CleanRL's SummaryWriter"},
       {"critic_probe", &Config::critic_probe, "> 0: after every training episode, the critic's TD error and Q on the run's first N transitions (its warm-up, which the replay memory overwrites first): probe.csv", "ours"},
       {"actor_hidden", &Config::actor_hidden, "actor hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
       {"critic_hidden", &Config::critic_hidden, "critic hidden layer sizes, any number of layers", "report model.py [256, 64]; paper [400, 300]"},
@@ -291,14 +292,14 @@ Config load_config_file(const std::string& path) {
 }
 
 void check_overrides_take_effect(const Config& config, const std::vector<std::string>& assignments) {
-  for (const auto& a : assignments) {
-    const std::string key = a.substr(0, a.find('='));
-    if (key == "episodes" && config.total_timesteps > 0)
-      throw UsageError(fmt::format("--set {}: has no effect, the budget is total_timesteps = {} env steps{}; set "
+  const auto key_of = [](const std::string& a) { return a.substr(0, a.find('=')); };
+  bool steps_set = false;  // the user's own step budget beside it: both are theirs to give
+  for (const auto& a : assignments) steps_set = steps_set || key_of(a) == "total_timesteps";
+  for (const auto& a : assignments)
+    if (key_of(a) == "episodes" && config.total_timesteps > 0 && !steps_set)
+      throw UsageError(fmt::format("--set {}: has no effect, total_timesteps = {} makes the budget env steps; set "
                                    "total_timesteps instead (or also total_timesteps=0 to train by episodes)",
-                                   a, config.total_timesteps,
-                                   config.preset.empty() ? "" : " (the " + config.preset + " preset's)"));
-  }
+                                   a, config.total_timesteps));
 }
 
 void apply_override(Config& config, const std::string& assignment) {
@@ -394,7 +395,7 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 
 bool resume_may_change(const std::string& key) {
   return key == "episodes" || key == "total_timesteps" || key == "checkpoint_every" || key == "keep_checkpoints" ||
-         key == "device" ||
+         key == "device" || key == "tensorboard" ||
          key == "threads" || key == "engine" || key == "cuda_graphs";
 }
 

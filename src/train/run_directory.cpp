@@ -34,7 +34,10 @@ RunDirectory RunDirectory::create(const std::string& dir, const Config& config) 
 
 RunDirectory RunDirectory::reopen(const std::string& dir) { return RunDirectory(dir); }
 
-void RunDirectory::write_config(const Config& config) { write_file_atomically(path("config.toml"), to_toml(config)); }
+void RunDirectory::write_config(const Config& config) {
+  write_file_atomically(path("config.toml"), to_toml(config));
+  tensorboard_on_ = config.tensorboard;
+}
 
 std::string RunDirectory::path(const std::string& name) const { return (std::filesystem::path(dir_) / name).string(); }
 
@@ -45,12 +48,26 @@ void RunDirectory::record_episode(const EpisodeRecord& r) {
                  std::to_string(r.length), format_number(r.eps), format_number(any ? r.stats.critic_loss : nan),
                  format_number(any ? r.stats.actor_loss : nan), format_number(any ? r.stats.mean_q : nan),
                  std::to_string(r.stats.updates), fmt::format("{:.3f}", r.wall_seconds)});
+  if (!tensorboard_on_) return;
+  // CleanRL's names and x axis (global_step: env steps), so that its runs and ours lay over each other.
+  // Its losses are logged every 100 steps; here they are the episode's means, at the episode's end.
+  if (!tensorboard_) tensorboard_ = std::make_shared<EventFileWriter>(path("tensorboard"));
+  tensorboard_->scalar("charts/episodic_return", r.total_steps, r.episode_return);
+  tensorboard_->scalar("charts/episodic_length", r.total_steps, r.length);
+  if (r.wall_seconds > 0) tensorboard_->scalar("charts/SPS", r.total_steps, r.total_steps / r.wall_seconds);
+  if (!any) return;
+  tensorboard_->scalar("losses/qf1_loss", r.total_steps, r.stats.critic_loss);
+  tensorboard_->scalar("losses/qf1_values", r.total_steps, r.stats.mean_q);
+  if (!std::isnan(r.stats.actor_loss)) tensorboard_->scalar("losses/actor_loss", r.total_steps, r.stats.actor_loss);
 }
 
 void RunDirectory::record_test_episode(int after_episode, std::int64_t total_steps, int test_episode,
                                        const EpisodeResult& r) {
   evals_.row({std::to_string(after_episode), std::to_string(total_steps), std::to_string(test_episode),
               format_number(r.total_reward), std::to_string(r.length), r.reached_terminal ? "1" : "0"});
+  if (!tensorboard_on_) return;
+  if (!tensorboard_) tensorboard_ = std::make_shared<EventFileWriter>(path("tensorboard"));
+  tensorboard_->scalar("eval/episodic_return", total_steps, r.total_reward);  // noise-free: apart from charts/
 }
 
 void RunDirectory::record_probe(int episode, std::int64_t total_steps, const ProbeStats& p) {

@@ -33,6 +33,7 @@ struct Config {
   int checkpoint_every = 10;  // episodes; 0 = only at the end
   int keep_checkpoints = 2;
   bool keep_best = false;  // also keep the policy with the best noise-free test mean (agent_best.pt, actor_best.pt)
+  bool tensorboard = false;  // also write TensorBoard event files (RUN/tensorboard/) with CleanRL's scalar names
   int critic_probe = 0;    // > 0: the critic on the run's first N transitions after each training episode (probe.csv)
 
   // Networks

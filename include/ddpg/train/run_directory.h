@@ -3,6 +3,7 @@
 // files. The files (trainer.h lists them) and their formats live here; the
 // trainer only hands over what happened.
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "ddpg/agent/update_stats.h"
 #include "ddpg/policy/rollout.h"
 #include "ddpg/base/run_files.h"
+#include "ddpg/base/tensorboard.h"
 
 namespace ddpg {
 
@@ -58,6 +60,8 @@ class RunDirectory {
   explicit RunDirectory(std::string dir) : dir_(std::move(dir)) {}
   std::string dir_;
   CsvWriter episodes_, evals_, probes_;
+  bool tensorboard_on_ = false;                   // the config's tensorboard key (write_config)
+  std::shared_ptr<EventFileWriter> tensorboard_;  // opened at the session's first record
 };
 
 }  // namespace ddpg
