@@ -129,8 +129,8 @@ TEST(StudyReport, ArmsSharingSeedsArePairedBySeed) {
 }
 
 // Holm across the comparisons that are not primary, and the primary ones as their own family: three
-// tau arms against the base (sweep), each pair of arms differing in tau compared (6 comparisons); naming
-// one as primary takes it out of the others' family.
+// tau arms of a sweep against its base (two arms around the base are not compared unless named), and
+// one pair around the base named primary, compared in a family of its own.
 TEST(StudyReport, HolmCorrectsEachFamilyAndPrimaryComparisonsAreTheirOwn) {
   Study study = parse_study(R"(
 name = "h"
@@ -140,7 +140,7 @@ env = "Pendulum-v1"
 [[sweep]]
 tau = [0.02, 0.05, 0.1]
 [comparisons]
-primary = [["Pendulum-v1_ou", "Pendulum-v1_ou_tau-0.05"]]
+primary = [["Pendulum-v1_ou_tau-0.02", "Pendulum-v1_ou_tau-0.1"]]
 )",
                             "h.toml");
   ASSERT_EQ(study.arms.size(), 4u);
@@ -156,18 +156,19 @@ primary = [["Pendulum-v1_ou", "Pendulum-v1_ou_tau-0.05"]]
     records[static_cast<std::size_t>(run.arm)].runs.push_back(r);
   }
   const auto cmp = compare_arms(study, records);
-  ASSERT_EQ(cmp.size(), 6u);
+  ASSERT_EQ(cmp.size(), 4u);  // base against each of 3, and the one named pair around the base
   int primary = 0;
   for (const auto& c : cmp) {
     EXPECT_TRUE(c.paired);
     EXPECT_DOUBLE_EQ(c.p_value, 2.0 / 64);  // 6 pairs, all one sign
     if (c.primary) {
       ++primary;
+      EXPECT_EQ(study.arms[c.a].name, "Pendulum-v1_ou_tau-0.02");
       EXPECT_DOUBLE_EQ(c.p_holm, 2.0 / 64);  // alone in its family
       EXPECT_TRUE(c.survives());
     } else {
-      // Five equal p-values: Holm multiplies the smallest by 5, and the running maximum keeps that.
-      EXPECT_DOUBLE_EQ(c.p_holm, 5 * 2.0 / 64);
+      // Three equal p-values: Holm multiplies the smallest by 3, and the running maximum keeps that.
+      EXPECT_DOUBLE_EQ(c.p_holm, 3 * 2.0 / 64);
       EXPECT_FALSE(c.survives());
     }
   }

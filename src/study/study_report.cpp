@@ -278,6 +278,10 @@ std::vector<Comparison> compare_arms(const Study& study, const std::vector<ArmRe
         if (k != "episodes") keys.push_back(k);
       const bool primary = is_primary(a, b);
       if (keys.size() != 1 && !primary) continue;
+      // A sweep asks what moving one key from its base does: two arms around the base are not compared
+      // (they would only enlarge the family that Holm corrects), unless the study file names them.
+      const bool around_base = !study.arms[a].sweep_key.empty() && !study.arms[b].sweep_key.empty();
+      if (around_base && !primary) continue;
       out.push_back(compare(a, b, keys.size() == 1 ? keys[0] : "", records));
       out.back().primary = primary;
     }

@@ -104,7 +104,8 @@ struct TrainingWindow {
 TrainingWindow training_window(const ArmRecords& arm, int window);
 
 // Two arms on one env that differ in one config key (the episode budget aside: the report trained
-// MountainCar Gauss for 100 episodes), or that the study file names as a primary comparison, their final
+// MountainCar Gauss for 100 episodes; in a [[sweep]], an arm and its base, not two arms around the
+// base), or that the study file names as a primary comparison, their final
 // returns compared. Where both arms finished seeds they share (a study's arms share its seeds: the same
 // env starts and noise draws), the comparison is paired by seed over those seeds (at least 2); otherwise
 // unpaired, over every finished run.
