@@ -19,7 +19,7 @@ case "$1" in
     (cd "$2" && echo study.toml &&
        find runs -name summary.json | sort | while read -r s; do
          d=$(dirname "$s")
-         for f in config.toml summary.json eval.csv episodes.csv probe.csv; do [ -f "$d/$f" ] && echo "$d/$f"; done
+         for f in config.toml summary.json eval.csv episodes.csv probe.csv; do if [ -f "$d/$f" ]; then echo "$d/$f"; fi; done
        done) > "$list"
     tar -C "$2" -cJf "$3" --owner=0 --group=0 --sort=name -T "$list"
     echo "study_records.sh: $(grep -c summary.json "$list") finished runs of $2 in $3 ($(du -h "$3" | cut -f1))"
