@@ -102,9 +102,14 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   scratch_ = blank_state(cpu, obs_, act_, torch::kCPU);
   inputs_copied_ = std::make_unique<CopyFence>(device_);
   observations_copied_ = std::make_unique<CopyFence>(device_);
+  make_calls(std::move(graphs), c.cuda_graphs);
+}
 
+// The update (whole and critic-only) and acting as GraphedCalls: CUDA graphs where the device and the
+// config allow, else the work as it is.
+void BatchedDDPG::make_calls(GraphOptions graphs, bool cuda_graphs) {
   if (!graphs.api) {
-    const bool on = c.cuda_graphs;
+    const bool on = cuda_graphs;
     const torch::Device d = device_;
     graphs.api = [on, d]() { return on ? cuda_graph_api(d) : nullptr; };
   }

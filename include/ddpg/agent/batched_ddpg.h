@@ -105,6 +105,7 @@ class BatchedDDPG final : public Update {
   };
   Net make_net(const NetworkSpec& spec, bool trained) const;
   torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
+  void make_calls(GraphOptions graphs, bool cuda_graphs);
   void update_on_device(bool with_actor);  // the update itself, on batch_ and updating_
   void act_on_device();
   // Agent k's slice of a network, as one tensor per module parameter (each layer's weight, then bias).
