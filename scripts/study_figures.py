@@ -38,6 +38,8 @@ REPORT_FIGURE = {
     ("testing", "MountainCarContinuous-v0"): "report Fig. 6",
 }
 COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+# Past six arms the colours come round again: each round draws its medians in another line style.
+STYLES = ["-", "--", ":", "-."]
 
 
 def read_csv(path):
@@ -99,6 +101,9 @@ def arm_label(arm, arms):
     return f"{label} ({arm['finished']} seeds)"
 
 
+STYLE_OF = {}  # an arm's label -> the line style of its median (main fills it)
+
+
 def band_plots(ax, arms_curves):
     """Per arm: each seed faint, then the interquartile band and median over the seeds that
     reached each x. All seeds first, medians last, so that no arm hides another's median."""
@@ -121,7 +126,8 @@ def band_plots(ax, arms_curves):
     for grid, (q25, _, q75), color, _ in summaries:
         ax.fill_between(grid, q25, q75, color=color, alpha=0.2, linewidth=0)
     for grid, (_, q50, _), color, label in summaries:
-        ax.plot(grid, q50, color=color, linewidth=1.8, label=f"{label}: median, IQR band")
+        style = STYLE_OF.get(label, "-")
+        ax.plot(grid, q50, color=color, linestyle=style, linewidth=1.8, label=f"{label}: median, IQR band")
 
 
 def finish(fig, ax, path, title, xlabel, ylabel):
@@ -241,6 +247,8 @@ def main():
     out = os.path.join(study_dir, "figures")
     os.makedirs(out, exist_ok=True)
     color = {a["name"]: COLORS[i % len(COLORS)] for i, a in enumerate(arms)}
+    for i, a in enumerate(arms):
+        STYLE_OF[arm_label(a, arms)] = STYLES[(i // len(COLORS)) % len(STYLES)]
     seeds_of = lambda arm: [os.path.join(study_dir, r["dir"]) for r in arm["runs"] if r["finished"]]  # noqa: E731
 
     # Fig. 3: the schedules (one line per distinct schedule).
