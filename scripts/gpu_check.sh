@@ -98,7 +98,10 @@ fi
 if want mujoco; then
   stamp mujoco
   $DDPG env list | grep -c -- "-v4" || echo "no MuJoCo tasks in this build"
-  build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:BatchedDDPG*:GraphedCall*' 2>&1 | grep -E "^\[  (PASSED|FAILED) |FAILED|Failure" | head -20
+  # One line per test and the summary: the failure lines' details go to the log, so that the LibTorch 2.11
+  # group tests' many Failure lines cannot push the CUDA tests' results out of view.
+  build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:BatchedDDPG*:GraphedCall*' > "$OUT/mujoco_unit.log" 2>&1
+  grep -E "^\[ +(OK|FAILED|PASSED|SKIPPED) " "$OUT/mujoco_unit.log"
   stamp "cleanrl HalfCheetah on one CPU core (the engine) and the reference, 1500 steps"
   $DDPG bench --device cpu --env HalfCheetah-v4 --steps 1500 | tee "$OUT/bench_hc_cpu.md"
   stamp "where a group step's time goes: cleanrl HalfCheetah"
