@@ -129,6 +129,7 @@ add_library(ddpg_core SHARED
   src/policy/action_map.cpp
   src/train/agents.cpp
   src/train/worker_pool.cpp
+  src/train/batched_tests.cpp
   src/train/run.cpp
   src/train/run_checkpoint.cpp
   src/train/trainer.cpp

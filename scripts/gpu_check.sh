@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
 #   bash scripts/gpu_check.sh [build] [test|unit] [bench] [mujoco] [study] [study50] [noise50] [sweeps]
-#                             [mujoco_study] [collect] [all]   (all: build test bench)
+#                             [mujoco_study] [collect] [tests_batched] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
@@ -14,6 +14,8 @@
 #          (setsid) into build-cuda/studies/NAME and returns: it trains on while the machine is held
 #          (the device keeps such a process until the machine goes back); poll with `collect`. JOBS=1: one
 #          group at a time, in the study's order (HalfCheetah first), each at the card's full speed
+# tests_batched: 10-seed groups (report Pendulum, cleanrl Hopper) trained with test_actor = exported and
+#          = batched side by side: wall times, and how far the two tests' returns differ
 # collect: the study's status, log and records so far (config, episodes, eval, summary, actor.pt, no
 #          checkpoints) as $OUT/NAME_records.tar.xz
 # study:   studies/report.toml (40 runs) as batched groups on CUDA, timed
@@ -119,6 +121,33 @@ if want mujoco_study; then
     > "build-cuda/studies/$STUDY_NAME.log" 2>&1 < /dev/null &
   sleep 20
   cat "build-cuda/studies/$STUDY_NAME.log"
+fi
+
+if want tests_batched; then
+  stamp "tests through the exported policies against batched tests"
+  for task in "--preset report --env Pendulum-v1 --set episodes=10 --set test_every=1 --set test_episodes=10" \
+              "--preset cleanrl --env Hopper-v4 --set total_timesteps=6000 --set warmup_steps=1000 --set test_every=5 --set test_episodes=5"; do
+    for a in exported batched; do
+      /usr/bin/time -f "$a: wall %e s" $DDPG train --seeds 1-10 $task --set checkpoint_every=0 --set "test_actor=\"$a\"" \
+        --device cuda --out "/tmp/t_$a" > "/tmp/t_$a.log" 2>&1
+      tail -2 "/tmp/t_$a.log"
+    done
+    python3 - /tmp/t_batched /tmp/t_exported <<'PY'
+import csv, os, sys
+a, b = sys.argv[1:]
+worst, rows, same_len = 0.0, 0, 0
+for s in sorted(d for d in os.listdir(a) if d.startswith("seed")):
+    ra = list(csv.DictReader(open(os.path.join(a, s, "eval.csv"))))
+    rb = list(csv.DictReader(open(os.path.join(b, s, "eval.csv"))))
+    assert len(ra) == len(rb), (s, len(ra), len(rb))
+    for x, y in zip(ra, rb):
+        rows += 1
+        same_len += x["length"] == y["length"]
+        worst = max(worst, abs(float(x["return"]) - float(y["return"])) / max(1e-9, abs(float(y["return"]))))
+print(f"{a} vs {b}: {rows} test episodes, {same_len} of the same length, largest relative return difference {worst:.3g}")
+PY
+    rm -rf /tmp/t_batched /tmp/t_exported
+  done
 fi
 
 if want collect; then

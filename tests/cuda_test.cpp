@@ -1,5 +1,7 @@
 // The CUDA path (scripts/gpu_check.sh runs these on the GPU machine; elsewhere they skip).
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
 #include <torch/torch.h>
@@ -131,36 +133,43 @@ TEST(Cuda, AFailedCaptureEndsTheCaptureAndFallsBack) {
 // A single run on CUDA trains through the trainer (a batched group of one, its update and acting
 // CUDA graphs), and its exported actor.pt, run by `ddpg eval`'s code on the CPU from the run's
 // seed, repeats the run's final test episodes exactly: same starts, same arithmetic.
+// test_actor = exported: the run's test episodes are actor.pt's, bit for bit; batched (auto's choice on
+// CUDA): the group's actor on the GPU plays the same episodes up to float rounding, which a swing-up
+// can amplify (2026-12-22, H100: 0.6% at most over 1,000 Pendulum test episodes).
 TEST(Cuda, ASingleCudaRunAndItsEvalAgree) {
   REQUIRE_CUDA();
-  Config c = test::reference_config(3);
-  c.engine = "auto";
-  c.device = "cuda";
-  c.episodes = 4;
-  c.test_episodes = 3;
-  c.test_every = 0;
-  const std::string dir = test::temp_dir("cuda_single_run") + "/run";
-  std::vector<std::string> warnings;
-  TrainOptions options;
-  options.observer.on_warning = [&](int, const std::string& m) { warnings.push_back(m); };
-  const TrainResult r = train(c, dir, options);
-  EXPECT_TRUE(warnings.empty()) << warnings.front();
-  ASSERT_EQ(r.episodes, 4);
-  const RunSummary summary = read_run_summary(dir);
-  ASSERT_EQ(summary.final_test_returns.size(), 3u);
-  Policy policy = Policy::load(dir + "/actor.pt");
-  auto env = make_env(c.env);
-  for (int i = 0; i < 3; ++i) {
-    const ActionFn act = [&](const float* s, double* a) {
-      const auto out = policy.act(std::vector<float>(s, s + env->observation_size()));
-      std::copy(out.begin(), out.end(), a);
-    };
-    const EpisodeResult e = rollout(*env, test_episode_seed(c.seed, i), act);
-    const double trained = summary.final_test_returns[static_cast<std::size_t>(i)];
-    EXPECT_EQ(e.total_reward, trained) << "test episode " << i;  // the test episodes act as actor.pt does
-    EXPECT_EQ(e.length, 200);
+  for (const std::string actor : {"exported", "batched"}) {
+    Config c = test::reference_config(3);
+    c.engine = "auto";
+    c.device = "cuda";
+    c.episodes = 4;
+    c.test_episodes = 3;
+    c.test_every = 0;
+    c.test_actor = actor;
+    const std::string dir = test::temp_dir("cuda_single_run_" + actor) + "/run";
+    std::vector<std::string> warnings;
+    TrainOptions options;
+    options.observer.on_warning = [&](int, const std::string& m) { warnings.push_back(m); };
+    const TrainResult r = train(c, dir, options);
+    EXPECT_TRUE(warnings.empty()) << warnings.front();
+    ASSERT_EQ(r.episodes, 4);
+    const RunSummary summary = read_run_summary(dir);
+    ASSERT_EQ(summary.final_test_returns.size(), 3u);
+    Policy policy = Policy::load(dir + "/actor.pt");
+    auto env = make_env(c.env);
+    for (int i = 0; i < 3; ++i) {
+      const ActionFn act = [&](const float* s, double* a) {
+        const auto out = policy.act(std::vector<float>(s, s + env->observation_size()));
+        std::copy(out.begin(), out.end(), a);
+      };
+      const EpisodeResult e = rollout(*env, test_episode_seed(c.seed, i), act);
+      const double trained = summary.final_test_returns[static_cast<std::size_t>(i)];
+      if (actor == "exported") EXPECT_EQ(e.total_reward, trained) << "test episode " << i;
+      else EXPECT_NEAR(e.total_reward, trained, 0.01 * std::abs(e.total_reward)) << "test episode " << i;
+      EXPECT_EQ(e.length, 200);
+    }
+    EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);
   }
-  EXPECT_NEAR(r.final_test_mean, summary.final_test_mean, 0);
 }
 
 // A CUDA group stopped after its checkpoints resumes (its runs' agents pass through a CPU agent while

@@ -1,6 +1,7 @@
 """Many seeds as one batched group (`ddpg train --seeds`, `--group`), on the CPU: ordinary run
 directories that every other command reads, a seed's results independent of its group, runs that
 finish early, and a group killed at any moment resuming to the same bytes."""
+import csv
 import filecmp
 import shutil
 import os
@@ -21,10 +22,28 @@ def rows_without_wall(path):
         return [",".join(line.rstrip("\n").split(",")[:9]) for line in f]
 
 
+def csv_rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
 def same_run(test, a, b):
     test.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")), rows_without_wall(os.path.join(b, "episodes.csv")))
     for name in ["eval.csv", "agent.pt", "actor.pt"]:
         test.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), f"{name}: {a} vs {b}")
+
+
+def same_run_but_config(test, a, b):
+    """same_run for two runs whose configs differ in a key that changes no bytes: actor.pt's weights and
+    code equal, its metadata (which quotes the config) left out."""
+    test.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")), rows_without_wall(os.path.join(b, "episodes.csv")))
+    for name in ["eval.csv", "agent.pt"]:
+        test.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), f"{name}: {a} vs {b}")
+    with zipfile.ZipFile(os.path.join(a, "actor.pt")) as za, zipfile.ZipFile(os.path.join(b, "actor.pt")) as zb:
+        names = [n for n in za.namelist() if not n.endswith("metadata.json")]
+        test.assertEqual(names, [n for n in zb.namelist() if not n.endswith("metadata.json")])
+        for n in names:
+            test.assertEqual(za.read(n), zb.read(n), n)
 
 
 class Group(unittest.TestCase):
@@ -66,14 +85,7 @@ class Group(unittest.TestCase):
             a, b = os.path.join(self.group, f"seed{seed}"), os.path.join(out, f"seed{seed}")
             self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
                              rows_without_wall(os.path.join(b, "episodes.csv")))
-            for name in ["eval.csv", "agent.pt"]:
-                self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
-            # actor.pt: the same weights and code; its metadata names the config, threads included.
-            with zipfile.ZipFile(os.path.join(a, "actor.pt")) as za, zipfile.ZipFile(os.path.join(b, "actor.pt")) as zb:
-                names = [n for n in za.namelist() if not n.endswith("metadata.json")]
-                self.assertEqual(names, [n for n in zb.namelist() if not n.endswith("metadata.json")])
-                for n in names:
-                    self.assertEqual(za.read(n), zb.read(n), n)
+            same_run_but_config(self, a, b)  # the metadata names the config, threads included
 
     def test_a_mujoco_group_trains_each_run_as_it_trains_alone(self):
         # CleanRL's preset on HalfCheetah as a group of 3: its step budget ending mid-episode, the random
@@ -126,6 +138,73 @@ class Group(unittest.TestCase):
         open(os.path.join(alone, "group.toml"), "w").write('[[run]]\ndir = "short"\nconfig = "configs/short.toml"\n')
         harness.ddpg("train", "--group", os.path.join(alone, "group.toml"), check=True)
         same_run(self, os.path.join(out, "short"), os.path.join(alone, "short"))
+
+    def test_a_regrouped_tail_keeps_each_runs_bytes(self):
+        # Four runs of 1, 1, 2 and 3 episodes: once two are done the other two go on as a group of two, then
+        # the last as a group of one (regroup_tail). Each run's files are those of the same group kept whole.
+        budgets = [("a", 1, 1), ("b", 2, 1), ("c", 3, 2), ("d", 4, 3)]
+        outs = {}
+        for regroup in ["true", "false"]:
+            out = harness.tmp(f"regroup-{regroup}")
+            os.makedirs(os.path.join(out, "configs"))
+            for name, seed, episodes in budgets:
+                text = harness.ddpg("train", "--set", f"episodes={episodes}", "--set", "test_every=1", "--set",
+                                    "test_episodes=1", "--set", "checkpoint_every=1", "--set", f"regroup_tail={regroup}",
+                                    "--seed", str(seed), "--print-config", check=True).stdout
+                open(os.path.join(out, "configs", f"{name}.toml"), "w").write(text)
+            open(os.path.join(out, "group.toml"), "w").write(
+                "".join(f'[[run]]\ndir = "{n}"\nconfig = "configs/{n}.toml"\n' for n, _, _ in budgets))
+            outs[regroup] = (out, harness.ddpg("train", "--group", os.path.join(out, "group.toml"), check=True).stdout)
+        regrouped = [line for line in outs["true"][1].splitlines() if line.startswith("regrouped")]
+        self.assertEqual(regrouped, ["regrouped: the 2 unfinished runs go on as a group of 2 (of 4 before)",
+                                     "regrouped: the 1 unfinished runs go on as a group of 1 (of 2 before)"])
+        self.assertNotIn("regrouped", outs["false"][1])
+        for name, _, episodes in budgets:
+            with open(os.path.join(outs["true"][0], name, "episodes.csv")) as f:
+                self.assertEqual(len(f.readlines()), 1 + episodes)
+            same_run_but_config(self, os.path.join(outs["true"][0], name), os.path.join(outs["false"][0], name))
+        # Its checkpoints too: the last run's resumes from the regrouped group's as from the whole one's.
+        for regroup in ["true", "false"]:
+            harness.ddpg("train", "--resume", os.path.join(outs[regroup][0], "d"), "--set", "episodes=4",
+                             check=True)
+        same_run_but_config(self, os.path.join(outs["true"][0], "d"), os.path.join(outs["false"][0], "d"))
+
+    def test_batched_tests_give_the_serial_tests_returns(self):
+        # test_actor = batched: the due tests act through the group's actor, every run's test step at
+        # once; runs with 1, 2 and 3 test episodes leave the batch at different times, the third with its
+        # actions clipped and scaled to the env's bounds (the exported policy's own clip and scale). Training is
+        # untouched, and each test episode is the one the exported TorchScript policy plays, up to the
+        # rounding of two implementations of the same actor (the returns agree to 1e-6 relative).
+        runs = [("one", 1, 1), ("two", 2, 2), ("three", 3, 3)]
+        extra = {"three": ["--set", "scale_actions=true", "--set", "clip_actions=true"]}
+        outs = {}
+        for actor in ["batched", "exported"]:
+            out = harness.tmp(f"tests-{actor}")
+            os.makedirs(os.path.join(out, "configs"))
+            for name, seed, episodes in runs:
+                text = harness.ddpg("train", *SHORT, *extra.get(name, []), "--set", f"test_episodes={episodes}", "--set",
+                                    f'test_actor="{actor}"', "--seed", str(seed), "--print-config", check=True).stdout
+                open(os.path.join(out, "configs", f"{name}.toml"), "w").write(text)
+            open(os.path.join(out, "group.toml"), "w").write(
+                "".join(f'[[run]]\ndir = "{n}"\nconfig = "configs/{n}.toml"\n' for n, _, _ in runs))
+            harness.ddpg("train", "--group", os.path.join(out, "group.toml"), check=True)
+            outs[actor] = out
+        for name, _, episodes in runs:
+            a, b = os.path.join(outs["batched"], name), os.path.join(outs["exported"], name)
+            self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                             rows_without_wall(os.path.join(b, "episodes.csv")))
+            self.assertTrue(filecmp.cmp(os.path.join(a, "agent.pt"), os.path.join(b, "agent.pt"), shallow=False))
+            got, want = csv_rows(os.path.join(a, "eval.csv")), csv_rows(os.path.join(b, "eval.csv"))
+            self.assertEqual(len(want), 3 * episodes)  # after each of the 3 episodes (the last is the final test)
+            self.assertEqual(len(got), len(want))
+            for g, w in zip(got, want):
+                self.assertEqual([g[c] for c in ("after_episode", "test_episode", "length", "terminated")],
+                                 [w[c] for c in ("after_episode", "test_episode", "length", "terminated")])
+                self.assertAlmostEqual(float(g["return"]), float(w["return"]), delta=1e-6 * abs(float(w["return"])))
+        r = harness.ddpg("train", *SHORT, "--set", 'test_actor="group"', "--out", harness.tmp("tests-bad"))
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("test_actor", r.stderr)
+        self.assertIn("must be auto, exported or batched", r.stderr)
 
     def test_a_mixed_group_trains_each_run_as_it_trains_alone(self):
         # A sweep as one group: runs that differ in actor_lr, critic_lr and tau share a group (BatchedDDPG

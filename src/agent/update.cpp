@@ -158,6 +158,12 @@ std::unique_ptr<Update> make_update(const std::vector<Config>& configs, std::int
   return std::make_unique<Owning<ReferenceUpdate>>(std::move(state));
 }
 
+std::unique_ptr<Update> make_batched_update(const std::vector<const AgentState*>& states, torch::Device device,
+                                            const GraphOptions& graphs) {
+  if (states.empty()) throw std::invalid_argument("make_batched_update: no agents");
+  return std::make_unique<BatchedDDPG>(states, device, graphs);
+}
+
 MinibatchRows::MinibatchRows(std::int64_t n, std::int64_t obs, std::int64_t act, torch::Device device)
     : n_(n), obs_(obs), act_(act) {
   const auto host = torch::TensorOptions().dtype(torch::kFloat32).pinned_memory(device.is_cuda());

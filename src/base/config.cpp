@@ -38,6 +38,8 @@ const std::vector<Field>& fields() {
       {"threads", &Config::threads, "LibTorch intra-op threads (1 is fastest for these nets)", "measured, BENCHMARKS.md"},
       {"engine", &Config::engine, "update path: auto (the CPU engine where it applies) or reference (autograd)", "ours: cpu_engine.h"},
       {"cuda_graphs", &Config::cuda_graphs, "on CUDA, replay the batched update and acting as CUDA graphs (false: run them eagerly)", "ours: cuda_graph.h"},
+      {"test_actor", &Config::test_actor, "what the noise-free tests act through: exported (each run's TorchScript policy, as ddpg eval runs it), batched (the group's actor, all due runs' test steps at once) or auto (batched on CUDA, else exported)", "ours: trainer.cpp"},
+      {"regroup_tail", &Config::regroup_tail, "a batched group whose runs are half done goes on as a group of the unfinished ones (each run's bytes as before on the CPU; on CUDA the smaller batch may round differently)", "ours: agents.h"},
       {"episodes", &Config::episodes, "training episodes after the warm-up (the budget unless total_timesteps > 0)", "report main.py --episode 100 (figures: 300)"},
       {"total_timesteps", &Config::total_timesteps, "> 0: the budget in env steps, warm-up included; episodes is then unused", "CleanRL ddpg_continuous_action.py total_timesteps 1e6"},
       {"warmup_episodes", &Config::warmup_episodes, "episodes of uniform random actions, stored, no updates", "report main.py --warm-episode 2"},
@@ -341,6 +343,8 @@ void validate(const Config& c, const std::string& source) {
   if (c.preset != "report" && c.preset != "paper" && c.preset != "cleanrl") fail("preset", "must be report, paper or cleanrl");
   if (c.threads < 1) fail("threads", "must be >= 1");
   if (c.engine != "auto" && c.engine != "reference") fail("engine", "must be auto or reference, not '" + c.engine + "'");
+  if (c.test_actor != "auto" && c.test_actor != "exported" && c.test_actor != "batched")
+    fail("test_actor", "must be auto, exported or batched, not '" + c.test_actor + "'");
   if (c.total_timesteps < 0) fail("total_timesteps", "must be >= 0 (0: the budget is episodes)");
   if (c.total_timesteps == 0 && c.episodes < 1) fail("episodes", "must be >= 1 (or set total_timesteps)");
   if (c.episodes < 0) fail("episodes", "must be >= 0");
@@ -396,7 +400,8 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 bool resume_may_change(const std::string& key) {
   return key == "episodes" || key == "total_timesteps" || key == "checkpoint_every" || key == "keep_checkpoints" ||
          key == "device" || key == "tensorboard" ||
-         key == "threads" || key == "engine" || key == "cuda_graphs";
+         key == "threads" || key == "engine" || key == "cuda_graphs" || key == "regroup_tail" ||
+         key == "test_actor";
 }
 
 std::string value_text(const Config& c, const std::string& key) {

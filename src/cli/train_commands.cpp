@@ -137,6 +137,11 @@ int run_group_command(std::vector<GroupRun> runs, const std::string& what) {
   auto progress = std::make_shared<GroupProgress>(runs.size());
   options.observer.on_episode = [progress](int run, const EpisodeRecord& r) { progress->episode(run, r); };
   options.observer.on_run_finished = [progress](int, const TrainResult& r) { progress->finished(r); };
+  options.observer.on_regroup = [](int runs, int from) {
+    std::cout << fmt::format("regrouped: the {} unfinished runs go on as a group of {} (of {} before)\n", runs, runs,
+                             from)
+              << std::flush;
+  };
   print_resume_messages(options.observer, /*warnings_only=*/true);  // not a "from" line for each of up to 200 seeds
   options.stop_signal = install_stop_handlers();
   std::cout << fmt::format("ddpg train: {} runs as one batched group on {} ({})\nupdate: {}\n", runs.size(),

@@ -1,5 +1,7 @@
 #include "agents.h"
 
+#include <stdexcept>
+
 #include "ddpg/envs/registry.h"
 
 namespace ddpg {
@@ -17,37 +19,72 @@ GraphOptions graph_options(const TrainObserver& observer) {
 Agents::Agents(const std::vector<Config>& configs, std::int64_t obs, std::int64_t act, torch::Device device,
                bool group, const TrainObserver& observer)
     : update_(make_update(configs, obs, act, device, group, graph_options(observer))),
+      configs_(configs),
+      device_(device),
+      graphs_(graph_options(observer)),
+      regroups_(group && configs.front().regroup_tail &&
+                choose_update(configs.front(), device, /*group=*/true).path == UpdatePath::kBatched),
       obs_(obs),
       act_(act),
       batch_size_(configs.front().batch_size) {
   for (const auto& c : configs)
     replays_.push_back(std::make_unique<ReplayBuffer>(c.buffer_size, obs, act, c.replay_with_replacement));
+  for (std::size_t k = 0; k < configs.size(); ++k) slots_.push_back(static_cast<std::int64_t>(k));
   Config cpu = configs.front();
   cpu.device = "cpu";
   loading_ = blank_state(cpu, obs, act, torch::kCPU);
-  obs_rows_.assign(static_cast<std::size_t>(update_->size() * obs), 0.0f);
-  mu_rows_.assign(static_cast<std::size_t>(update_->size() * act), 0.0f);
+  size_rows();
+}
+
+// The per-agent host rows, for the update's number of agents.
+void Agents::size_rows() {
+  obs_rows_.assign(static_cast<std::size_t>(update_->size() * obs_), 0.0f);
+  mu_rows_.assign(static_cast<std::size_t>(update_->size() * act_), 0.0f);
   updating_.assign(static_cast<std::size_t>(update_->size()), false);
   actor_updating_.assign(static_cast<std::size_t>(update_->size()), false);
 }
 
+std::int64_t Agents::slot(int k) const {
+  const std::int64_t s = slots_.at(static_cast<std::size_t>(k));
+  if (s < 0) throw std::logic_error("Agents: run " + std::to_string(k) + " left the group when it regrouped");
+  return s;
+}
+
+void Agents::regroup(const std::vector<int>& keep) {
+  if (!regroups_) throw std::logic_error("Agents::regroup: not a batched group");
+  std::vector<std::unique_ptr<AgentState>> states;
+  std::vector<const AgentState*> views;
+  for (int k : keep) {
+    Config cpu = configs_[static_cast<std::size_t>(k)];  // its own lr and tau, which BatchedDDPG reads
+    cpu.device = "cpu";
+    states.push_back(blank_state(cpu, obs_, act_, torch::kCPU));
+    states.back()->assign(update_->agent(slot(k)));
+    views.push_back(states.back().get());
+  }
+  update_ = make_batched_update(views, device_, graphs_);
+  std::fill(slots_.begin(), slots_.end(), -1);
+  for (std::size_t i = 0; i < keep.size(); ++i) slots_[static_cast<std::size_t>(keep[i])] = static_cast<std::int64_t>(i);
+  size_rows();
+}
+
 void Agents::act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu) {
-  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + who[i] * obs_);
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_rows_.data() + slot(who[i]) * obs_);
   update_->act(obs_rows_.data(), mu_rows_.data());
-  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + who[i] * act_, act_, mu[i]);
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + slot(who[i]) * act_, act_, mu[i]);
 }
 
 void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor,
                     WorkerPool& pool) {
   std::fill(updating_.begin(), updating_.end(), false);
   std::fill(actor_updating_.begin(), actor_updating_.end(), false);
-  rows_.assign(updating_.size(), nullptr);
-  draws_.assign(updating_.size(), nullptr);
+  rows_.assign(replays_.size(), nullptr);
+  draws_.assign(replays_.size(), nullptr);
   for (std::size_t i = 0; i < who.size(); ++i) {
     const auto k = static_cast<std::size_t>(who[i]);
-    updating_[k] = true;
-    actor_updating_[k] = actor[i];
-    rows_[k] = update_->minibatch(who[i]);  // here: it may wait for the device to release the memory
+    const auto s = static_cast<std::size_t>(slot(who[i]));
+    updating_[s] = true;
+    actor_updating_[s] = actor[i];
+    rows_[k] = update_->minibatch(slot(who[i]));  // here: it may wait for the device to release the memory
     draws_[k] = sampling[i];
   }
   pool.for_each(who, [this](int k) {
@@ -57,10 +94,10 @@ void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampli
 }
 
 CheckpointPart Agents::agent_part(int k) {
-  return {"agent", [this, k](torch::serialize::OutputArchive& a) { update_->agent(k).save_state(a); },
+  return {"agent", [this, k](torch::serialize::OutputArchive& a) { update_->agent(slot(k)).save_state(a); },
           [this, k](torch::serialize::InputArchive& a) {
             loading_->load_state(a);
-            update_->load_agent(k, *loading_);
+            update_->load_agent(slot(k), *loading_);
           }};
 }
 

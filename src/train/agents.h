@@ -29,22 +29,38 @@ class Agents {
   // says so (policy_frequency).
   void update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor,
               WorkerPool& pool);
-  UpdateStats take_update_stats(int k) { return update_->take_update_stats(k); }
+  UpdateStats take_update_stats(int k) { return update_->take_update_stats(slot(k)); }
   // Run k's agent as it is now: its test policy and its final files.
-  const AgentState& agent(int k) { return update_->agent(k); }
+  const AgentState& agent(int k) { return update_->agent(slot(k)); }
   // Run k's agent (networks, Adam's state, sums) as a checkpoint part.
   CheckpointPart agent_part(int k);
 
+  // regroup_tail: whether these agents are a batched group that may go on smaller, and its size now.
+  bool regroups() const { return regroups_ && update_->size() > 1; }
+  std::int64_t group_size() const { return update_->size(); }
+  // Only the runs in `keep` go on, as a batched group of their number: each agent's whole state
+  // (networks, targets, Adam, sums) copied over exactly; the replay memories stay as they are.
+  void regroup(const std::vector<int>& keep);
+
  private:
+  // Run k's agent's place in the update (k itself until a regroup).
+  std::int64_t slot(int k) const;
+  void size_rows();
+
   std::unique_ptr<Update> update_;
+  std::vector<Config> configs_;
+  torch::Device device_;
+  GraphOptions graphs_;
+  bool regroups_;
+  std::vector<std::int64_t> slots_;  // by run: its agent's index in update_, -1 once regrouped out
   std::int64_t obs_, act_;
   int batch_size_;
   std::vector<std::unique_ptr<ReplayBuffer>> replays_;
   std::unique_ptr<AgentState> loading_;  // a checkpoint's agent, on its way in
   std::vector<float> obs_rows_, mu_rows_;
   std::vector<bool> updating_, actor_updating_;
-  std::vector<float*> rows_;   // each updating agent's minibatch memory
-  std::vector<Rng*> draws_;    // and its sampling generator, by agent
+  std::vector<float*> rows_;   // each updating run's minibatch memory
+  std::vector<Rng*> draws_;    // and its sampling generator, by run
 };
 
 // The agents of `configs` on `device`, with the env's shapes.

@@ -172,9 +172,9 @@ int Run::final_test_episodes() const {
   return config_.final_test_episodes > 0 ? config_.final_test_episodes : config_.test_episodes;
 }
 
-// mu(s) without noise is tested through the TorchScript policy that actor.pt would hold (the same ops,
-// and the same graph executor's rewrites of them, as `ddpg eval`), its clip and scaling included.
-// Exported one run at a time: a group's agents pass through one CPU agent.
+// test_actor = exported: mu(s) without noise is tested through the TorchScript policy that actor.pt
+// would hold (the same ops, and the same graph executor's rewrites of them, as `ddpg eval`), its clip
+// and scaling included. Exported one run at a time: a group's agents pass through one CPU agent.
 void Run::export_test_policy(Agents& agents) {
   test_policy_.emplace(Policy::of_actor(
       agents.agent(index_).actor(), actions_,
@@ -183,9 +183,16 @@ void Run::export_test_policy(Agents& agents) {
 
 // The test episodes, on the separate test env, from the same starts every time. They touch only this
 // run's env, policy and files, so run_group runs the due tests of a group's runs side by side.
-void Run::run_test(const TrainObserver& observer) {
-  Policy& exported = *test_policy_;
-  const ActionFn policy = [&](const float* s, double* env_action) { exported.act(s, env_action); };
+void Run::run_test(const TrainObserver& observer, const TestMu& mu) {
+  std::vector<float> m(actions_.size()), a(actions_.size());
+  // Through the group's actor: the exported policy's clip and scaling, as ActionMap computes them.
+  const ActionFn batched = [&](const float* s, double* env_action) {
+    mu(s, m.data());
+    actions_.exploit(m.data(), a.data());
+    actions_.to_env(a.data(), env_action);
+  };
+  const ActionFn exported = [&](const float* s, double* env_action) { test_policy_->act(s, env_action); };
+  const ActionFn& policy = mu ? batched : exported;
   p_.final_returns.clear();
   const int episodes = budget_spent() ? final_test_episodes() : config_.test_episodes;
   for (int i = 0; i < episodes; ++i) {

@@ -4,6 +4,7 @@
 // checkpoints carry (run_checkpoint.cpp).
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -47,6 +48,7 @@ void refuse_changes(const Config& original, const Config& now, const std::string
 class Run {
  public:
   Run(int index, const Config& config, RunDirectory files);
+  int index() const { return index_; }
 
   const Config& config() const { return config_; }
   const Env& env() const { return *env_; }
@@ -75,7 +77,10 @@ class Run {
   // side by side (test_due, export_test_policy, run_test), then end_pending() does the rest in order.
   bool test_due() const { return ending_ && ending_->test; }
   void export_test_policy(Agents& agents);
-  void run_test(const TrainObserver& observer);
+  // mu(s) without noise, in actor units, from the group's actor (batched_tests.h).
+  using TestMu = std::function<void(const float* observation, float* mu)>;
+  // The test through the exported policy, or through `mu` where given (no export needed then).
+  void run_test(const TrainObserver& observer, const TestMu& mu = {});
   void end_pending(Agents& agents, const TrainObserver& observer);
 
   // Checkpoints (run_checkpoint.cpp).

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "ddpg/base/errors.h"
+#include "batched_tests.h"
 #include "ddpg/train/build_info.h"
 #include "loop.h"
 #include "worker_pool.h"
@@ -16,16 +17,17 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The due tests of a group's runs, on up to `workers` threads: the agents do not change meanwhile, and
-// each test touches only its own run (a watched test, `ddpg train --watch`, runs alone).
+// The due tests of a group's runs: the agents do not change meanwhile, and each test touches only its
+// own run. Through the group's actor, all together (`batched`), or through each run's exported policy
+// on up to `workers` threads (a watched test, `ddpg train --watch`, runs alone).
 void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<int>& active, Agents& agents,
-                   const TrainObserver& observer, int workers) {
+                   const TrainObserver& observer, int workers, bool batched) {
   std::vector<Run*> due;
   for (int k : active)
-    if (Run& run = *runs[static_cast<std::size_t>(k)]; run.test_due()) {
-      run.export_test_policy(agents);
-      due.push_back(&run);
-    }
+    if (Run& run = *runs[static_cast<std::size_t>(k)]; run.test_due()) due.push_back(&run);
+  if (due.empty()) return;
+  if (batched && !observer.watch_test_episode) return run_tests_together(due, agents, observer);
+  for (Run* run : due) run->export_test_policy(agents);
   const auto n = static_cast<std::size_t>(observer.watch_test_episode ? 1 : std::max(1, workers));
   if (due.size() <= 1 || n == 1) {
     for (Run* run : due) run->run_test(observer);
@@ -68,6 +70,7 @@ class GroupLoop {
         device_(device),
         options_(options),
         workers_(runs.empty() ? 1 : group_workers(runs.front()->config(), torch::Device(device), runs.size())),
+        batched_tests_(!runs.empty() && tests_act_batched(runs.front()->config(), device)),
         pool_(workers_),
         results_(runs.size()),
         stepped_(runs.size()) {}
@@ -82,6 +85,7 @@ class GroupLoop {
   void update();
   void end_steps();
   void end_episodes();
+  void regroup_tail();
   bool stopped();
   // The seconds since `t`, added to `into` (after the device finished, when the times ask for that).
   void time(double LoopTimes::*into, std::chrono::steady_clock::time_point& t);
@@ -91,6 +95,7 @@ class GroupLoop {
   const std::string device_;
   const TrainOptions& options_;
   const int workers_;
+  const bool batched_tests_;  // test_actor: through the group's actor
   WorkerPool pool_;
   std::vector<TrainResult> results_;
   std::vector<StepResult> stepped_;
@@ -163,6 +168,17 @@ void GroupLoop::end_episodes() {
   active_.swap(still);
 }
 
+// Once half a batched group's runs are done, the rest go on as a group of their own number: the masked
+// update computes every agent of the group, finished or not (noise50: 19 of 150 runs held their group
+// for 4x the median run's time). Halving, so a group of K regroups at most log2(K) times.
+void GroupLoop::regroup_tail() {
+  if (active_.empty() || !agents_.regroups() || 2 * static_cast<std::int64_t>(active_.size()) > agents_.group_size())
+    return;
+  const auto from = static_cast<int>(agents_.group_size());
+  agents_.regroup(active_);
+  if (options_.observer.on_regroup) options_.observer.on_regroup(static_cast<int>(active_.size()), from);
+}
+
 // On a stop signal: a checkpoint of every unfinished run.
 bool GroupLoop::stopped() {
   if (!options_.stop_signal || options_.stop_signal->load() == 0) return false;
@@ -192,9 +208,10 @@ std::vector<TrainResult> GroupLoop::run(const std::vector<bool>& done) {
     end_steps();
     time(&LoopTimes::bookkeeping, t);
     // Test mu without noise where an episode's end asks for it, the runs' tests side by side
-    run_due_tests(runs_, active_, agents_, options_.observer, workers_);
+    run_due_tests(runs_, active_, agents_, options_.observer, workers_, batched_tests_);
     time(&LoopTimes::tests, t);
     end_episodes();
+    regroup_tail();
     time(&LoopTimes::checkpoints, t);
     if (options_.times) ++options_.times->steps;
     if (stopped()) break;

@@ -98,6 +98,11 @@ std::unique_ptr<Update> make_update(const std::vector<Config>& configs, std::int
                                     std::int64_t action_size, torch::Device device, bool group,
                                     const GraphOptions& graphs = {});
 
+// The agents `states` (copied in, each with its own config) as one batched group on `device`: a group's
+// unfinished runs going on as a smaller group. Only for states that choose_update() trains batched.
+std::unique_ptr<Update> make_batched_update(const std::vector<const AgentState*>& states, torch::Device device,
+                                            const GraphOptions& graphs = {});
+
 // One agent's minibatch rows in host memory and the same minibatch as a Batch of contiguous tensors
 // on the training device (what the single-agent paths compute on).
 class MinibatchRows {

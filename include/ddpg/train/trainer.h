@@ -43,6 +43,8 @@ struct TrainObserver {
   std::function<void(int run, const TrainResult&)> on_run_finished;
   // A run resumes from `checkpoint`.
   std::function<void(int run, const std::string& checkpoint)> on_resume;
+  // regroup_tail: a batched group's `runs` unfinished runs go on as their own group, of `from` agents before.
+  std::function<void(int runs, int from)> on_regroup;
   // Something the user should know that does not stop the run: a checkpoint skipped as unreadable, and why.
   std::function<void(int run, const std::string& message)> on_warning;
 };
