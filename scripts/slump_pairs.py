@@ -3,8 +3,8 @@
 
     /usr/bin/python3 scripts/slump_pairs.py STUDY_DIR [--level -300] [--drop 100] [--arms A,B,...] [--out FILE.md]
 
-Per run it applies `ddpg study report`'s fixed slump rule (statistics.h find_slumps: once a test mean has
-reached LEVEL, a mean below LEVEL - DROP begins a slump) to the noise-free test means of eval.csv and to the
+Per run it applies `ddpg study report`'s fixed slump rule (slump_rule.py, statistics.h find_slumps: once a
+test mean has reached LEVEL, a mean below LEVEL - DROP begins a slump) to the noise-free test means of eval.csv and to the
 10-episode moving mean of the training returns (episodes.csv), the same two readings as slump_rules.csv;
 the per-arm counts therefore equal the report's. Then, over the seeds every arm finished:
   - exact McNemar tests of the first arm against each other arm (two-sided binomial on the discordant
@@ -20,29 +20,9 @@ import os
 import random
 import sys
 
+from slump_rule import fixed_rule, test_means
+
 TRAINING_WINDOW = 10  # kTrainingSlumpWindow in study_report.h
-
-
-def fixed_rule_slumps(points, level, drop):
-    """find_slumps: the number of slumps begun in the (episodes, mean) points, in order."""
-    reached, in_slump, count = False, False, 0
-    for _, mean in points:
-        if in_slump:
-            if mean >= level:
-                in_slump = False
-        elif reached and mean < level - drop:
-            in_slump, count = True, count + 1
-        elif mean >= level:
-            reached = True
-    return count
-
-
-def test_points(eval_csv):
-    by_episode = {}
-    with open(eval_csv) as f:
-        for row in csv.DictReader(f):
-            by_episode.setdefault(int(row["after_episode"]), []).append(float(row["return"]))
-    return [(e + 1, sum(v) / len(v)) for e, v in sorted(by_episode.items())]
 
 
 def training_points(episodes_csv):
@@ -108,9 +88,9 @@ def main():
             if not os.path.exists(os.path.join(run, "summary.json")):
                 continue  # unfinished
             seed = int(s.removeprefix("seed"))
-            readings["test"][(arm, seed)] = fixed_rule_slumps(test_points(os.path.join(run, "eval.csv")), args.level, args.drop)
-            readings["training"][(arm, seed)] = fixed_rule_slumps(
-                training_points(os.path.join(run, "episodes.csv")), args.level, args.drop)
+            readings["test"][(arm, seed)] = len(fixed_rule(test_means(run), args.level, args.drop)[1])
+            readings["training"][(arm, seed)] = len(
+                fixed_rule(training_points(os.path.join(run, "episodes.csv")), args.level, args.drop)[1])
     seeds = sorted(set.intersection(*[{s for (a, s) in readings["test"] if a == arm} for arm in arms]))
     lines = [f"# Slumps paired by seed: {os.path.basename(os.path.normpath(args.study))}", "",
              f"Fixed rule: once a mean reached {args.level:g}, a mean below {args.level - args.drop:g} begins a slump; "

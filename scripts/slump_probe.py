@@ -11,34 +11,13 @@ with the same episodes of the never-slumping runs, and draws the median curve al
     /usr/bin/python3 scripts/slump_probe.py STUDY_DIR [--level -300 --drop 100] [--out DIR]
 """
 import argparse
-import csv
 import glob
 import json
 import os
 
 import numpy as np
 
-
-def rows(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
-
-
-def test_means(run):
-    by = {}
-    for r in rows(os.path.join(run, "eval.csv")):
-        by.setdefault(int(r["after_episode"]), []).append(float(r["return"]))
-    return sorted((e, float(np.mean(v))) for e, v in by.items())
-
-
-def first_slump(points, level, drop):
-    """The episode of the first slump's first point, None if none; and whether the run reached the level."""
-    reached = False
-    for e, m in points:
-        if reached and m < level - drop:
-            return e, True
-        reached = reached or m >= level
-    return None, reached
+from slump_rule import fixed_rule, rows, test_means
 
 
 def main():
@@ -63,7 +42,8 @@ def main():
             if not (os.path.exists(os.path.join(run, "summary.json")) and os.path.exists(os.path.join(run, "probe.csv"))):
                 continue
             td = {int(r["episode"]): float(r["td_mse"]) for r in rows(os.path.join(run, "probe.csv"))}
-            onset, reached = first_slump(test_means(run), a.level, a.drop)
+            reached, onsets = fixed_rule(test_means(run), a.level, a.drop)
+            onset = onsets[0] if onsets else None
             if onset is not None:
                 slumping.append((onset, td))
             elif reached:
