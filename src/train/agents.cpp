@@ -81,10 +81,10 @@ void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampli
   draws_.assign(replays_.size(), nullptr);
   for (std::size_t i = 0; i < who.size(); ++i) {
     const auto k = static_cast<std::size_t>(who[i]);
-    const auto s = static_cast<std::size_t>(slot(who[i]));
-    updating_[s] = true;
-    actor_updating_[s] = actor[i];
-    rows_[k] = update_->minibatch(slot(who[i]));  // here: it may wait for the device to release the memory
+    const std::int64_t s = slot(who[i]);
+    updating_[static_cast<std::size_t>(s)] = true;
+    actor_updating_[static_cast<std::size_t>(s)] = actor[i];
+    rows_[k] = update_->minibatch(s);  // here: it may wait for the device to release the memory
     draws_[k] = sampling[i];
   }
   pool.for_each(who, [this](int k) {

@@ -62,6 +62,8 @@ bool tests_act_batched(const Config& config, const std::string& device) {
   return config.test_actor == "batched" || (config.test_actor == "auto" && torch::Device(device).is_cuda());
 }
 
+// One thread a run, each always started: not run_due_tests' queue of up to `workers` threads, which stops
+// taking tests after a failure, since a run that never arrived would hold the others at the rendezvous.
 void run_tests_together(const std::vector<Run*>& due, Agents& agents, const TrainObserver& observer) {
   Rendezvous meet(agents, static_cast<int>(due.size()));
   std::vector<std::exception_ptr> failed(due.size());
