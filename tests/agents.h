@@ -30,10 +30,12 @@ inline Critic make_critic(std::int64_t obs, std::int64_t act, std::vector<std::i
   return Critic(critic_spec(c, obs, act));
 }
 
-// A network's parameters as one float64 vector on the CPU.
+// A network's parameters, then its buffers (batch norm's running statistics and batch counts), as one
+// float64 vector on the CPU.
 inline torch::Tensor flat(const torch::nn::Module& m) {
   std::vector<torch::Tensor> parts;
   for (const auto& p : m.parameters()) parts.push_back(p.detach().to(torch::kCPU, torch::kFloat64).reshape(-1));
+  for (const auto& b : m.buffers()) parts.push_back(b.detach().to(torch::kCPU, torch::kFloat64).reshape(-1));
   return torch::cat(parts);
 }
 

@@ -64,16 +64,22 @@ TEST(MaskedAdam, IsTorchOptimAdamPerAgentAndLeavesTheOthersAlone) {
 // whole-agent budget of tests/cpu_engine_test.cpp (0.25% of how far training
 // moved each network over 10 updates, plus the in-place updates' rounding).
 TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
-  for (const int setup : {0, 1, 2}) {
-    const bool paper = setup == 1;
-    SCOPED_TRACE(setup == 0 ? "report preset" : setup == 1 ? "paper preset" : "three hidden layers");
+  // 0 the report preset, 1 the paper's without batch norm, 2 three hidden layers, 3 the paper's with
+  // batch norm, 4 with the targets' batch norm in train mode, 5 batch norm with the action at layer 1.
+  for (const int setup : {0, 1, 2, 3, 4, 5}) {
+    const bool paper = setup == 1 || setup >= 3;
+    const char* const names[] = {"report preset", "paper preset, no batch norm", "three hidden layers",
+                                 "paper preset", "paper preset, target_batch_norm = batch", "batch norm, action at layer 1"};
+    SCOPED_TRACE(names[setup]);
     Config c = paper ? paper_preset() : Config{};
     if (setup == 2) {
       c.actor_hidden = {64, 32, 16};
       c.critic_hidden = {48, 24, 12};
       c.critic_action_layer = 3;
     }
-    c.batch_norm = false;  // BatchedDDPG declines it (BatchedDDPG.DeclinesBatchNorm)
+    c.batch_norm = setup >= 3;
+    if (setup == 4) c.target_batch_norm = "batch";
+    if (setup == 5) c.critic_action_layer = 1;
     c.engine = "reference";
     c.seed = 4;
     c.batch_size = 64;
@@ -110,10 +116,20 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
 
 // A seed's agent is the same, bit for bit, alone or beside others, and an agent
 // that does not update this step keeps everything as it was.
+// With batch norm too: an agent's running statistics move only with its own minibatches.
+Config never_mix_config(std::uint64_t seed, bool batch_norm) {
+  Config c = test::reference_config(seed);
+  c.batch_norm = batch_norm;
+  return c;
+}
+
 TEST(BatchedDDPG, AgentsNeverMix) {
+  for (const bool bn : {false, true}) {
+  SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
+  const auto reference_config = [bn](std::uint64_t seed) { return never_mix_config(seed, bn); };
   const int obs = 3, act = 1;
-  const std::vector<Config> three = {test::reference_config(1), test::reference_config(2), test::reference_config(3)};
-  auto group_ptr = test::batched(three, obs, act, torch::kCPU), alone_ptr = test::batched({test::reference_config(2)}, obs, act, torch::kCPU);
+  const std::vector<Config> three = {reference_config(1), reference_config(2), reference_config(3)};
+  auto group_ptr = test::batched(three, obs, act, torch::kCPU), alone_ptr = test::batched({reference_config(2)}, obs, act, torch::kCPU);
   BatchedDDPG &group = *group_ptr, &alone = *alone_ptr;
   const auto data = batches(3 * 6, three[0].batch_size, obs, act, 12);
   for (int u = 0; u < 6; ++u) {
@@ -122,20 +138,26 @@ TEST(BatchedDDPG, AgentsNeverMix) {
     group.update({u % 2 == 0, true, false});  // agent 0 every other step, agent 2 never
     alone.update({true});
   }
-  auto a = test::agent_of(test::reference_config(2), obs, act), b = test::agent_of(test::reference_config(2), obs, act);
+  auto a = test::agent_of(reference_config(2), obs, act), b = test::agent_of(reference_config(2), obs, act);
   group.copy_agent(1, *a);
   alone.copy_agent(0, *b);
   for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*a)[i], test::nets(*b)[i])) << "network " << i;
   EXPECT_EQ(group.take_update_stats(1).critic_loss, alone.take_update_stats(0).critic_loss);
   // Agent 2 never updated: still its seed's initial agent, Adam untouched.
-  auto start = test::agent_of(test::reference_config(3), obs, act), now = test::agent_of(test::reference_config(3), obs, act);
+  auto start = test::agent_of(reference_config(3), obs, act), now = test::agent_of(reference_config(3), obs, act);
   group.copy_agent(2, *now);
   for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*now)[i], test::nets(*start)[i]));
   EXPECT_EQ(now->actor_adam().step, 0);
   EXPECT_EQ(group.take_update_stats(2).updates, 0);
-  auto zero = test::agent_of(test::reference_config(1), obs, act);
+  auto zero = test::agent_of(reference_config(1), obs, act);
   group.copy_agent(0, *zero);
   EXPECT_EQ(zero->critic_adam().step, 3);
+  if (bn) {  // the critic normalizes twice an update (its loss, the actor's), the actor once
+    EXPECT_EQ(zero->critic()->norm[0]->num_batches_tracked.item<std::int64_t>(), 6);
+    EXPECT_EQ(zero->actor()->norm[0]->num_batches_tracked.item<std::int64_t>(), 3);
+    EXPECT_FALSE(torch::equal(zero->actor()->norm[0]->running_mean, start->actor()->norm[0]->running_mean));
+  }
+  }
 }
 
 // A sweep trains as one group: agents that differ in actor_lr, critic_lr and tau
@@ -212,12 +234,9 @@ TEST(BatchedDDPG, AnAgentMovesToAnAgentStateAndBack) {
 }
 
 
-TEST(BatchedDDPG, DeclinesBatchNormNamingWhy) {
-  Config c = paper_preset();
-  EXPECT_EQ(BatchedDDPG::declines(actor_spec(c, 3, 1), critic_spec(c, 3, 1)),
-            "it does not compute batch normalization (batch_norm = true)");
-  EXPECT_EQ(choose_update(c, torch::kCPU, /*group=*/true).path, UpdatePath::kReference);
-  c.batch_norm = false;
+// Batch norm trains in groups: a group of the paper preset is batched.
+TEST(BatchedDDPG, TrainsBatchNormInGroups) {
+  const Config c = paper_preset();
   EXPECT_EQ(BatchedDDPG::declines(actor_spec(c, 3, 1), critic_spec(c, 3, 1)), "");
   EXPECT_EQ(choose_update(c, torch::kCPU, /*group=*/true).path, UpdatePath::kBatched);
 }

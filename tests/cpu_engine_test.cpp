@@ -19,6 +19,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <sstream>
@@ -358,18 +359,70 @@ TEST_F(CpuEngine, WholeAgentOfOtherDepthsTrainsLikeTheReference) {
   expect_same_training(train_side_by_side(deep, 3, 2, kUpdates));
 }
 
-// The paper's batch normalization and the delayed actor (policy_frequency): the engine declines the
-// first, naming why, and the reference trains it; it computes the second, as the reference does.
-TEST_F(CpuEngine, DeclinesBatchNormAndComputesTheDelayedActor) {
+// The paper's batch normalization, in both of the targets' modes, and with the action joining at the
+// critic's first layer (after its batch norm) as well as at its second; each network's running
+// statistics and batch counts are part of what is compared (test::nets). The delayed actor too.
+TEST_F(CpuEngine, WholeAgentWithBatchNormTrainsLikeTheReference) {
   const Config bn = paper_preset();
-  EXPECT_EQ(ddpg::CpuEngine::declines(actor_spec(bn, 3, 1), critic_spec(bn, 3, 1), torch::kCPU),
-            "it does not compute batch normalization (batch_norm = true)");
-  const UpdateChoice choice = choose_update(bn, torch::kCPU);
-  EXPECT_EQ(choice.path, UpdatePath::kReference);
-  EXPECT_EQ(choice.why, "the CPU engine declines: it does not compute batch normalization (batch_norm = true)");
+  EXPECT_EQ(ddpg::CpuEngine::declines(actor_spec(bn, 3, 1), critic_spec(bn, 3, 1), torch::kCPU), "");
+  EXPECT_EQ(choose_update(bn, torch::kCPU).path, UpdatePath::kCpuEngine);
+  for (const char* targets : {"running", "batch"})
+    for (const int action_layer : {2, 1}) {
+      SCOPED_TRACE(testing::Message() << "target_batch_norm " << targets << ", action at layer " << action_layer);
+      Config c = paper_preset();
+      c.batch_size = 100;
+      c.target_batch_norm = targets;
+      c.critic_action_layer = action_layer;
+      expect_same_training(train_side_by_side(c, 3, 2, kUpdates));
+    }
+}
+
+TEST_F(CpuEngine, ComputesTheDelayedActor) {
   Config delayed;
   delayed.policy_frequency = 2;
   expect_same_training(train_side_by_side(delayed, 3, 1, kUpdates));
+  Config bn = paper_preset();
+  bn.policy_frequency = 2;
+  expect_same_training(train_side_by_side(bn, 3, 2, kUpdates));
+}
+
+// Batch norm's parts each matter to the whole-agent check: a momentum or an eps other than the
+// reference's, or running statistics that do not move, fail it.
+TEST_F(CpuEngine, WholeAgentBudgetCatchesABatchNormDifference) {
+  Config c = paper_preset();
+  c.batch_size = 100;
+  const auto trained = [&](const std::function<void(AgentState&)>& change) {
+    torch::manual_seed(3);
+    AgentState engine_state(c, 3, 2, torch::kCPU);
+    torch::manual_seed(3);
+    AgentState reference_state(c, 3, 2, torch::kCPU);
+    change(engine_state);
+    ddpg::CpuEngine engine(engine_state);
+    ReferenceUpdate reference(reference_state);
+    SideBySide out;
+    out.start = test::nets(reference_state);
+    for (const auto& b : random_batches(kUpdates, c.batch_size, 3, 2)) {
+      engine.update(b, true);
+      reference.update(b, true);
+    }
+    out.engine = test::nets(engine_state);
+    out.reference = test::nets(reference_state);
+    return out;
+  };
+  const auto each_norm = [](AgentState& s, const std::function<void(torch::nn::BatchNorm1dImpl&)>& f) {
+    for (NetworkImpl* net : {static_cast<NetworkImpl*>(s.actor().ptr().get()),
+                             static_cast<NetworkImpl*>(s.critic().ptr().get())})
+      for (const auto& bn : net->norm)
+        if (bn) f(*bn.ptr());
+  };
+  const auto unchanged = trained([](AgentState&) {});
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(same_training(unchanged, i));
+  const auto momentum = trained([&](AgentState& s) { each_norm(s, [](auto& bn) { bn.options.momentum(0.11); }); });
+  EXPECT_FALSE(same_training(momentum, 1)) << "momentum";
+  const auto eps = trained([&](AgentState& s) { each_norm(s, [](auto& bn) { bn.options.eps(1e-1); }); });
+  EXPECT_FALSE(same_training(eps, 0)) << "eps";
+  const auto frozen = trained([&](AgentState& s) { each_norm(s, [](auto& bn) { bn.options.momentum(0.0); }); });
+  EXPECT_FALSE(same_training(frozen, 0)) << "running statistics that do not move";
 }
 
 // The whole-agent budget sees real differences: a learning rate or tau 1% off fails it.
@@ -408,6 +461,32 @@ TEST_F(CpuEngine, ActingMatchesTheActorWithinTheBudget) {
     }
     EXPECT_TRUE(within(torch::tensor({{a}}), agent.actor().ptr()->forward(obs), e));
   }
+}
+
+// Acting with batch norm normalizes with the running statistics (the actor in eval mode), after
+// updates have moved them, as the reference acts.
+TEST_F(CpuEngine, ActingWithBatchNormUsesTheRunningStatistics) {
+  Config c = paper_preset();
+  c.batch_size = 64;
+  torch::manual_seed(6);
+  AgentState agent(c, 3, 2, torch::kCPU);
+  ddpg::CpuEngine engine(agent);
+  for (const auto& b : random_batches(3, c.batch_size, 3, 2)) engine.update(b);
+  ReferenceUpdate reference(agent);
+  for (int i = 0; i < 10; ++i) {
+    const auto obs = torch::randn({1, 3}) * 3;
+    float ours[2], theirs[2];
+    engine.act(ptr(obs), ours);
+    reference.act(ptr(obs), theirs);
+    for (int j = 0; j < 2; ++j) EXPECT_NEAR(ours[j], theirs[j], 1e-5 * (1 + std::abs(theirs[j]))) << "row " << i;
+  }
+  // And not with the minibatch's: an actor that forgot eval mode acts otherwise.
+  const auto obs = torch::randn({1, 3});
+  float ours[2];
+  engine.act(ptr(obs), ours);
+  torch::NoGradGuard no_grad;
+  const auto train_mode = agent.actor().ptr()->forward(torch::cat({obs, obs + 1}, 0));  // batch statistics of two rows
+  EXPECT_GT(std::abs(train_mode[0][0].item<float>() - ours[0]), 1e-4);
 }
 
 TEST_F(CpuEngine, EachPathIsBitwiseDeterministic) {

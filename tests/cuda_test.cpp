@@ -35,10 +35,19 @@ void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
   std::copy_n(rows.data_ptr<float>(), rows.numel(), b.minibatch(k));
 }
 
+// The report preset, or with the paper's batch norm (which moves running statistics inside the graph).
+Config with_norm(std::uint64_t seed, bool batch_norm) {
+  Config c = test::reference_config(seed);
+  c.batch_norm = batch_norm;
+  return c;
+}
+
 // The captured graph replays what the update does when it runs as it is: the same kernels.
 TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   REQUIRE_CUDA();
-  const std::vector<Config> configs = {test::reference_config(1), test::reference_config(2)};
+  for (const bool bn : {false, true}) {
+  SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
+  const std::vector<Config> configs = {with_norm(1, bn), with_norm(2, bn)};
   std::vector<Config> eager_configs = configs;
   for (auto& c : eager_configs) c.cuda_graphs = false;
   std::vector<std::string> warnings;
@@ -73,19 +82,24 @@ TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
     }
     EXPECT_EQ(graphed.take_update_stats(k).updates, eager.take_update_stats(k).updates);
   }
-  std::cout << "graph replay and eager update " << (bitwise ? "agree bit for bit" : "differ by rounding") << "\n";
+  std::cout << "graph replay and eager update" << (bn ? " (batch norm) " : " ")
+            << (bitwise ? "agree bit for bit" : "differ by rounding") << "\n";
+  }
 }
 
 // On CUDA as on the CPU: an agent trains like DDPG's reference on the same minibatches
 // (the whole-agent budget of cpu_engine_test.cpp, over 10 updates), and like itself beside others.
 TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
   REQUIRE_CUDA();
+  for (const bool bn : {false, true}) {
+  SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
+  const auto config = [bn](std::uint64_t seed) { return with_norm(seed, bn); };
   const int updates = 10;
-  auto reference = test::agent_of(test::reference_config(2), 3, 1);
+  auto reference = test::agent_of(config(2), 3, 1);
   ReferenceUpdate reference_update(*reference);
-  auto alone_ptr = test::batched({test::reference_config(2)}, 3, 1, torch::kCUDA);
+  auto alone_ptr = test::batched({config(2)}, 3, 1, torch::kCUDA);
   auto group_ptr =
-      test::batched({test::reference_config(1), test::reference_config(2), test::reference_config(3)}, 3, 1, torch::kCUDA);
+      test::batched({config(1), config(2), config(3)}, 3, 1, torch::kCUDA);
   BatchedDDPG &alone = *alone_ptr, &group = *group_ptr;
   const auto start = test::nets(*reference);
   for (int u = 0; u < updates; ++u) {
@@ -99,7 +113,7 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
     alone.update({true});
     group.update({true, true, true});
   }
-  auto a = test::agent_of(test::reference_config(2), 3, 1), g = test::agent_of(test::reference_config(2), 3, 1);
+  auto a = test::agent_of(config(2), 3, 1), g = test::agent_of(config(2), 3, 1);
   alone.copy_agent(0, *a);
   group.copy_agent(1, *g);
   const auto ref = test::nets(*reference), mine = test::nets(*a), in_group = test::nets(*g);
@@ -108,6 +122,7 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
     const double budget = 2.5e-3 * moved + 6 * updates * 0x1.0p-24 * ref[i].norm().item<double>();
     EXPECT_LE((mine[i] - ref[i]).norm().item<double>(), budget) << "network " << i << " against the CPU reference";
     EXPECT_LE((in_group[i] - mine[i]).norm().item<double>(), budget) << "network " << i << " in a group";
+  }
   }
 }
 

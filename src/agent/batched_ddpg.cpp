@@ -33,20 +33,6 @@ void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp
   exp_avg_sq.copy_(torch::where(on, v, exp_avg_sq));
 }
 
-namespace {
-
-// Each layer's weight, then its bias: a network's parameters in the order make_net() lays them out.
-std::vector<torch::Tensor> layer_parameters(const NetworkImpl& net) {
-  std::vector<torch::Tensor> out;
-  for (const auto& l : net.linear) {
-    out.push_back(l->weight);
-    out.push_back(l->bias);
-  }
-  return out;
-}
-
-}  // namespace
-
 BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::Device device, GraphOptions graphs)
     : k_(static_cast<std::int64_t>(starts.size())), device_(device) {
   if (starts.empty()) throw std::invalid_argument("a batch of agents needs at least one");
@@ -60,10 +46,10 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   gamma_ = c.gamma;
   mask_terminals_ = c.mask_terminals;
 
-  actor_ = make_net(first.actor()->spec, true);
-  critic_ = make_net(first.critic()->spec, true);
-  actor_target_ = make_net(first.actor_target()->spec, false);
-  critic_target_ = make_net(first.critic_target()->spec, false);
+  actor_ = make_net(*first.actor(), true);
+  critic_ = make_net(*first.critic(), true);
+  actor_target_ = make_net(*first.actor_target(), false);
+  critic_target_ = make_net(*first.critic_target(), false);
   critic_.options = torch::optim::AdamOptions().weight_decay(c.critic_weight_decay);
   // What may differ per agent: the learning rates and tau, one value per agent as [K] tensors.
   std::vector<double> tau;
@@ -116,10 +102,16 @@ void BatchedDDPG::make_calls(GraphOptions graphs, bool cuda_graphs) {
   if (!graphs.warn) graphs.warn = [](const std::string& m) { std::cerr << "ddpg: warning: " << m << std::endl; };
   // What each call writes, for the check of its first replay.
   const auto update_state = [this] {
-    return std::vector<torch::Tensor>{actor_.flat,        actor_.exp_avg,       actor_.exp_avg_sq,   actor_.step,
-                                      critic_.flat,       critic_.exp_avg,      critic_.exp_avg_sq,  critic_.step,
-                                      actor_target_.flat, critic_target_.flat,  sum_critic_loss_,    sum_actor_loss_,
-                                      sum_q_};
+    std::vector<torch::Tensor> written{actor_.flat,        actor_.exp_avg,       actor_.exp_avg_sq,   actor_.step,
+                                       critic_.flat,       critic_.exp_avg,      critic_.exp_avg_sq,  critic_.step,
+                                       actor_target_.flat, critic_target_.flat,  sum_critic_loss_,    sum_actor_loss_,
+                                       sum_q_};
+    for (const Net* net : {&actor_, &critic_, &actor_target_, &critic_target_})
+      if (net->running.defined()) {  // batch norm's running statistics
+        written.push_back(net->running);
+        written.push_back(net->batches_tracked);
+      }
+    return written;
   };
   const auto warn = graphs.warn;
   update_call_ = std::make_unique<GraphedCall>([this] { update_on_device(true); }, update_state, graphs.api(),
@@ -143,9 +135,7 @@ const std::vector<std::string>& BatchedDDPG::shared_keys() {
   return keys;
 }
 
-std::string BatchedDDPG::declines(const NetworkSpec& actor, const NetworkSpec& critic) {
-  return actor.batch_norm || critic.batch_norm ? "it does not compute batch normalization (batch_norm = true)" : "";
-}
+std::string BatchedDDPG::declines(const NetworkSpec&, const NetworkSpec&) { return ""; }
 
 std::int64_t BatchedDDPG::device_bytes(const Config& c, std::int64_t obs, std::int64_t act, std::int64_t agents) {
   // Counted per agent from the shapes make_net() and update_on_device() use (4-byte floats,
@@ -174,16 +164,28 @@ std::string BatchedDDPG::graph_status() const {
   return s + "; acting " + act_call_->status();
 }
 
-BatchedDDPG::Net BatchedDDPG::make_net(const NetworkSpec& spec, bool trained) const {
+BatchedDDPG::Net BatchedDDPG::make_net(const NetworkImpl& module, bool trained) const {
+  const NetworkSpec& spec = module.spec;
   Net net;
   net.join = spec.second_input_layer;
-  std::int64_t size = 0;
+  net.batch_statistics = module.is_training();
+  std::int64_t size = 0, running = 0;
   for (std::size_t l = 0; l < spec.layer_count(); ++l) {
     const auto out = spec.layer_output(l), in = spec.layer_in(l);
-    net.layers.push_back({in, out, spec.activation(l)});
-    size += k_ * (out * in + out);
+    const std::int64_t norm = spec.normalizes(l) ? spec.layer_input(l) : 0;
+    net.layers.push_back({in, out, spec.activation(l), norm});
+    size += k_ * (out * in + out + 2 * norm);
+    running += k_ * 2 * norm;
+    if (norm > 0) {
+      const auto& o = module.norm.at(l)->options;
+      TORCH_CHECK(o.affine() && o.track_running_stats() && o.momentum().has_value(),
+                  "BatchedDDPG: batch norm without scale and shift, running statistics or a momentum");
+      net.eps = o.eps();
+      net.momentum = *o.momentum();
+    }
   }
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
+  const auto index = torch::TensorOptions().dtype(torch::kInt64).device(device_);
   net.flat = torch::zeros({size}, f);
   if (trained) {
     net.grad = torch::zeros({size}, f);
@@ -191,40 +193,89 @@ BatchedDDPG::Net BatchedDDPG::make_net(const NetworkSpec& spec, bool trained) co
     net.exp_avg_sq = torch::zeros({size}, f);
     net.step = torch::zeros({k_}, f.dtype(torch::kFloat64));
   }
-  // Layer by layer, its weights [K, out, in] then its biases [K, out], each a contiguous
-  // block of flat: leaves whose gradients are the same blocks of grad. Adam and the soft
-  // update then see one tensor per network; agent_of says whose each element is.
+  // Layer by layer, in the module's parameters() order: its weights [K, out, in], its biases [K, out],
+  // and with batch norm its scale and shift [K, norm], each a contiguous block of flat: leaves whose
+  // gradients are the same blocks of grad. Adam and the soft update then see one tensor per network;
+  // agent_of says whose each element is.
   std::vector<torch::Tensor> owners;
   std::int64_t offset = 0;
-  for (const auto& l : net.layers) {
-    for (bool weight : {true, false}) {
-      const std::vector<std::int64_t> shape =
-          weight ? std::vector<std::int64_t>{k_, l.out, l.in} : std::vector<std::int64_t>{k_, l.out};
-      const std::int64_t n = weight ? k_ * l.out * l.in : k_ * l.out;
-      auto p = torch::empty({0}, f);
-      p.set_data(net.flat.narrow(0, offset, n).view(shape));
-      if (trained) {
-        p.set_requires_grad(true);
-        p.mutable_grad() = net.grad.narrow(0, offset, n).view(shape);
-      }
-      (weight ? net.W : net.b).push_back(p);
-      owners.push_back(torch::arange(k_, torch::TensorOptions().dtype(torch::kInt64).device(device_))
-                           .repeat_interleave(n / k_));
-      offset += n;
+  const auto block = [&](std::vector<std::int64_t> shape) {
+    std::int64_t per_agent = 1;
+    for (auto d : shape) per_agent *= d;
+    std::vector<std::int64_t> batched{k_};
+    batched.insert(batched.end(), shape.begin(), shape.end());
+    auto p = torch::empty({0}, f);
+    p.set_data(net.flat.narrow(0, offset, k_ * per_agent).view(batched));
+    if (trained) {
+      p.set_requires_grad(true);
+      p.mutable_grad() = net.grad.narrow(0, offset, k_ * per_agent).view(batched);
     }
+    net.blocks.push_back({offset, per_agent, std::move(shape)});
+    owners.push_back(torch::arange(k_, index).repeat_interleave(per_agent));
+    offset += k_ * per_agent;
+    return p;
+  };
+  for (const auto& l : net.layers) {
+    net.W.push_back(block({l.out, l.in}));
+    net.b.push_back(block({l.out}));
+    net.gamma.push_back(l.norm > 0 ? block({l.norm}) : torch::Tensor());
+    net.beta.push_back(l.norm > 0 ? block({l.norm}) : torch::Tensor());
   }
   net.agent_of = torch::cat(owners);
+  if (running > 0) {  // the running means and variances, layer by layer
+    net.running = torch::zeros({running}, f);
+    net.batches_tracked = torch::zeros({k_}, index);
+    std::vector<torch::Tensor> running_owners;
+    std::int64_t at = 0;
+    for (const auto& l : net.layers) {
+      for (auto* list : {&net.running_mean, &net.running_var}) {
+        list->push_back(l.norm > 0 ? net.running.narrow(0, at, k_ * l.norm).view({k_, l.norm}) : torch::Tensor());
+        if (l.norm == 0) continue;
+        running_owners.push_back(torch::arange(k_, index).repeat_interleave(l.norm));
+        at += k_ * l.norm;
+      }
+    }
+    net.running_agent_of = torch::cat(running_owners);
+  }
   return net;
 }
 
 // The network on x [K, N, in] (and the second input [K, N, size] where it joins), every agent its own.
-torch::Tensor BatchedDDPG::forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second) const {
+torch::Tensor BatchedDDPG::forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second,
+                                   const torch::Tensor& track) const {
   torch::Tensor y = x;
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
+    if (net.layers[l].norm > 0) {  // batch norm of the state path, each agent over its own minibatch
+      const auto gamma = net.gamma[l].unsqueeze(1), beta = net.beta[l].unsqueeze(1);
+      if (!track.defined()) {
+        y = (y - net.running_mean[l].unsqueeze(1)) * (gamma / (net.running_var[l].unsqueeze(1) + net.eps).sqrt()) + beta;
+      } else {
+        const auto mean = y.mean(1, /*keepdim=*/true);
+        const auto centred = y - mean;
+        const auto var = centred.pow(2).mean(1, /*keepdim=*/true);  // biased, as BatchNorm1d normalizes
+        {
+          torch::NoGradGuard no_grad;  // the running statistics move for the agents `track` marks
+          const double m = net.momentum, unbiased = static_cast<double>(y.size(1)) / static_cast<double>(y.size(1) - 1);
+          const auto on = track.unsqueeze(1);
+          auto rm = net.running_mean[l], rv = net.running_var[l];
+          rm.copy_(torch::where(on, mean.squeeze(1).detach() * m + rm * (1 - m), rm));
+          rv.copy_(torch::where(on, var.squeeze(1).detach() * (unbiased * m) + rv * (1 - m), rv));
+        }
+        y = centred * (var + net.eps).rsqrt() * gamma + beta;
+      }
+    }
     if (static_cast<int>(l) == net.join) y = torch::cat({y, second}, 2);
     y = activate(torch::baddbmm(net.b[l].unsqueeze(1), y, net.W[l].transpose(1, 2)), net.layers[l].activation);
   }
+  if (track.defined() && net.batches_tracked.defined()) {
+    torch::NoGradGuard no_grad;
+    net.batches_tracked.add_(track.to(torch::kInt64));
+  }
   return y;
+}
+
+torch::Tensor BatchedDDPG::target_track(const Net& net, const torch::Tensor& updating) {
+  return net.batch_statistics ? updating : torch::Tensor();
 }
 
 void BatchedDDPG::act(const float* observations, float* actions) {
@@ -281,11 +332,13 @@ void BatchedDDPG::update_on_device(bool with_actor) {
   torch::Tensor y;
   {
     torch::NoGradGuard no_grad;
-    y = td_target(r, terminal, forward(critic_target_, s2, forward(actor_target_, s2)), gamma_, mask_terminals_);
+    const auto next_action = forward(actor_target_, s2, {}, target_track(actor_target_, updating_));
+    const auto next_q = forward(critic_target_, s2, next_action, target_track(critic_target_, updating_));
+    y = td_target(r, terminal, next_q, gamma_, mask_terminals_);
   }
 
   // Update the critic by minimizing L = 1/N sum (y_i - Q(s_i, a_i))^2, each agent its own L
-  const auto q = forward(critic_, s, a);
+  const auto q = forward(critic_, s, a, updating_);
   const auto critic_loss = squared_error(q, y).mean({1, 2});
   critic_.grad.zero_();
   critic_loss.sum().backward();  // the sum's gradient for agent k is that of agent k's own loss
@@ -302,10 +355,12 @@ void BatchedDDPG::update_on_device(bool with_actor) {
 
   // Update the actor with the sampled policy gradient: minimize -mean Q(s, mu(s)) against the
   // just-updated critic. The critic's weights need no gradient here (the reference's next zero_grad discards it).
+  // Both in train mode, as the reference's modules: each moves its batch norm's running statistics.
   Net critic_now = critic_;
-  for (auto* list : {&critic_now.W, &critic_now.b})
-    for (auto& p : *list) p = p.detach();
-  const auto q_pi = forward(critic_now, s, forward(actor_, s));
+  for (auto* list : {&critic_now.W, &critic_now.b, &critic_now.gamma, &critic_now.beta})
+    for (auto& p : *list)
+      if (p.defined()) p = p.detach();
+  const auto q_pi = forward(critic_now, s, forward(actor_, s, {}, actor_updating_), actor_updating_);
   const auto actor_loss = -q_pi.mean({1, 2});
   actor_.grad.zero_();
   actor_loss.sum().backward();
@@ -318,6 +373,9 @@ void BatchedDDPG::update_on_device(bool with_actor) {
   const auto rate = actor_updating_.to(torch::kFloat32) * tau_;
   actor_target_.flat.lerp_(actor_.flat, rate.index_select(0, actor_.agent_of));
   critic_target_.flat.lerp_(critic_.flat, rate.index_select(0, critic_.agent_of));
+  for (auto [target, source] : {std::pair{&actor_target_, &actor_}, std::pair{&critic_target_, &critic_}})
+    if (target->running.defined())  // and batch norm's running statistics, as soft_update() (networks.h)
+      target->running.lerp_(source->running, rate.index_select(0, source->running_agent_of));
   sum_actor_loss_.add_(torch::where(actor_updating_, actor_loss.detach(), torch::zeros({}, actor_loss.options())));
 }
 
@@ -341,38 +399,37 @@ UpdateStats BatchedDDPG::take_update_stats(std::int64_t k) {
   return s;
 }
 
-void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to) {
+void BatchedDDPG::copy_slice(const Net& net, std::int64_t k, const NetworkImpl& to) const {
   torch::NoGradGuard no_grad;
-  const auto params = layer_parameters(dynamic_cast<const NetworkImpl&>(to));
+  const auto params = to.parameters();
+  TORCH_CHECK(params.size() == net.blocks.size(), "BatchedDDPG: the module has other parameters than the group");
+  for (std::size_t p = 0; p < params.size(); ++p) params[p].copy_(agent_block(net, net.flat, k, p));
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
-    params[2 * l].copy_(net.W[l][k]);
-    params[2 * l + 1].copy_(net.b[l][k]);
+    if (net.layers[l].norm == 0) continue;
+    const torch::nn::BatchNorm1d& bn = to.norm.at(l);
+    bn->running_mean.copy_(net.running_mean[l][k]);
+    bn->running_var.copy_(net.running_var[l][k]);
+    bn->num_batches_tracked.copy_(net.batches_tracked[k]);
   }
 }
 
-void BatchedDDPG::load_slice(Net& net, std::int64_t k, const torch::nn::Module& from) {
+void BatchedDDPG::load_slice(Net& net, std::int64_t k, const NetworkImpl& from) {
   torch::NoGradGuard no_grad;
-  const auto params = layer_parameters(dynamic_cast<const NetworkImpl&>(from));
+  const auto params = from.parameters();
+  TORCH_CHECK(params.size() == net.blocks.size(), "BatchedDDPG: the module has other parameters than the group");
+  for (std::size_t p = 0; p < params.size(); ++p) agent_block(net, net.flat, k, p).copy_(params[p]);
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
-    net.W[l][k].copy_(params[2 * l]);
-    net.b[l][k].copy_(params[2 * l + 1]);
+    if (net.layers[l].norm == 0) continue;
+    const torch::nn::BatchNorm1d& bn = from.norm.at(l);
+    net.running_mean[l][k].copy_(bn->running_mean);
+    net.running_var[l][k].copy_(bn->running_var);
+    net.batches_tracked[k].copy_(bn->num_batches_tracked);
   }
 }
 
-// Agent k's part of a flat state tensor of `net` (Adam's moments), one block per module parameter.
 torch::Tensor BatchedDDPG::agent_block(const Net& net, const torch::Tensor& flat, std::int64_t k, std::size_t param) const {
-  std::int64_t offset = 0;
-  for (std::size_t i = 0; i < 2 * net.layers.size(); ++i) {
-    const auto& l = net.layers[i / 2];
-    const bool weight = i % 2 == 0;
-    const std::int64_t per_agent = weight ? l.out * l.in : l.out;
-    if (i == param) {
-      const auto block = flat.narrow(0, offset, k_ * per_agent).view({k_, per_agent});
-      return weight ? block[k].view({l.out, l.in}) : block[k];
-    }
-    offset += k_ * per_agent;
-  }
-  throw std::out_of_range("no such parameter");
+  const Block& b = net.blocks.at(param);
+  return flat.narrow(0, b.offset, k_ * b.per_agent).view({k_, b.per_agent})[k].view(b.shape);
 }
 
 void BatchedDDPG::copy_agent(std::int64_t k, AgentState& to) const {

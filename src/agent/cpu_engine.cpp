@@ -3,7 +3,11 @@
 //
 // Row-major throughout. For a dense layer z = x W^T + b, y = act(z), with
 // dL/dz = dz [n, out]:  dW = dz^T x [out, in],  db = column sums of dz,
-// dx = dz W [n, in]. The loops are compiled for AVX-512, AVX2 + FMA and
+// dx = dz W [n, in]. Batch norm of a layer's input x [n, c] in train mode:
+// x-hat = (x - mean) / sqrt(var + eps) with each column's mean and biased
+// variance, y = gamma x-hat + beta, and from dy: dgamma = sum dy x-hat,
+// dbeta = sum dy, dx = gamma / sqrt(var + eps) (dy - mean dy - x-hat mean(dy x-hat)).
+// The loops are compiled for AVX-512, AVX2 + FMA and
 // baseline x86-64 and picked at load time (GCC's target_clones); the BLAS
 // picks its own kernels.
 #include "ddpg/agent/cpu_engine.h"
@@ -154,12 +158,88 @@ DDPG_CLONES void transpose(const float* __restrict W, float* __restrict WT, Inde
         for (Index i = i0; i < std::min(i0 + T, in); ++i) WT[i * out + o] = W[o * in + i];
 }
 
+
+// Batch norm in train mode on x [n, c]: each column's mean and biased variance over the rows, in
+// double as LibTorch's CPU kernel accumulates them; y = gamma x-hat + beta. The running statistics
+// move by the momentum, the variance's unbiased (BatchNorm1d's update), and the batch count by one.
+DDPG_CLONES void norm_batch(const float* __restrict x, Index n, Index c, Mlp::Norm& norm, double* __restrict mean,
+                            double* __restrict var, float* __restrict xhat, float* __restrict inv_std,
+                            float* __restrict y) {
+  std::fill_n(mean, c, 0.0);
+  std::fill_n(var, c, 0.0);
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) mean[j] += x[r * c + j];
+  for (Index j = 0; j < c; ++j) mean[j] /= static_cast<double>(n);
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) {
+      const double d = x[r * c + j] - mean[j];
+      var[j] += d * d;
+    }
+  const double m = norm.momentum;
+  for (Index j = 0; j < c; ++j) {
+    const double biased = var[j] / static_cast<double>(n);
+    inv_std[j] = static_cast<float>(1.0 / std::sqrt(biased + norm.eps));
+    norm.running_mean[j] = static_cast<float>(m * mean[j] + (1 - m) * norm.running_mean[j]);
+    const double unbiased = n > 1 ? var[j] / static_cast<double>(n - 1) : biased;
+    norm.running_var[j] = static_cast<float>(m * unbiased + (1 - m) * norm.running_var[j]);
+  }
+  ++*norm.batches_tracked;
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) {
+      const float h = static_cast<float>(x[r * c + j] - mean[j]) * inv_std[j];
+      xhat[r * c + j] = h;
+      y[r * c + j] = h * norm.gamma[j] + norm.beta[j];
+    }
+}
+
+// Batch norm in eval mode: y = (x - running mean) gamma / sqrt(running var + eps) + beta.
+DDPG_CLONES void norm_running(const float* __restrict x, Index n, Index c, const Mlp::Norm& norm,
+                              float* __restrict scale, float* __restrict y) {
+  for (Index j = 0; j < c; ++j) scale[j] = norm.gamma[j] / std::sqrt(norm.running_var[j] + norm.eps);
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) y[r * c + j] = (x[r * c + j] - norm.running_mean[j]) * scale[j] + norm.beta[j];
+}
+
+// Batch norm's backward in train mode from dy [n, c] (rows d_stride apart): dgamma and dbeta (where
+// given), and dx [n, c] (where given). Column sums in double, as column_sums().
+DDPG_CLONES void norm_backward(const float* __restrict d, Index d_stride, Index n, Index c,
+                               const float* __restrict xhat, const float* __restrict inv_std,
+                               const float* __restrict gamma, double* __restrict s1, double* __restrict s2,
+                               float* __restrict dgamma, float* __restrict dbeta, float* __restrict dx) {
+  std::fill_n(s1, c, 0.0);
+  std::fill_n(s2, c, 0.0);
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) {
+      const float dy = d[r * d_stride + j];
+      s1[j] += dy;
+      s2[j] += static_cast<double>(dy) * xhat[r * c + j];
+    }
+  if (dgamma)
+    for (Index j = 0; j < c; ++j) {
+      dgamma[j] = static_cast<float>(s2[j]);
+      dbeta[j] = static_cast<float>(s1[j]);
+    }
+  if (!dx) return;
+  const double inv_n = 1.0 / static_cast<double>(n);
+  for (Index j = 0; j < c; ++j) {  // s1, s2 become the means of dy and of dy x-hat
+    s1[j] *= inv_n;
+    s2[j] *= inv_n;
+  }
+  for (Index r = 0; r < n; ++r)
+    for (Index j = 0; j < c; ++j) {
+      const float centred = d[r * d_stride + j] - static_cast<float>(s1[j]) - xhat[r * c + j] * static_cast<float>(s2[j]);
+      dx[r * c + j] = gamma[j] * inv_std[j] * centred;
+    }
+}
+
 float* ptr(const torch::Tensor& t) { return t.data_ptr<float>(); }
 
 }  // namespace
 
 Mlp::Mlp(const NetworkImpl& network, bool trained)
-    : join(network.spec.second_input_layer), second_size(join >= 0 ? network.spec.second_input_size : 0) {
+    : join(network.spec.second_input_layer),
+      second_size(join >= 0 ? network.spec.second_input_size : 0),
+      batch_statistics(network.is_training()) {
   const NetworkSpec& spec = network.spec;
   for (std::size_t l = 0; l < spec.layer_count(); ++l) {
     Layer layer;
@@ -175,17 +255,55 @@ Mlp::Mlp(const NetworkImpl& network, bool trained)
       layer.dW.resize(static_cast<std::size_t>(layer.out * layer.in));
       layer.db.resize(static_cast<std::size_t>(layer.out));
     }
+    if (spec.normalizes(l)) {
+      const torch::nn::BatchNorm1d& bn = network.norm.at(l);
+      const auto& o = bn->options;
+      TORCH_CHECK(o.affine() && o.track_running_stats() && o.momentum().has_value(),
+                  "the CPU engine: batch norm without scale and shift, running statistics or a momentum");
+      TORCH_CHECK(!trained || batch_statistics, "the CPU engine: a trained network's batch norm is in eval mode");
+      Norm& norm = layer.norm;
+      norm.size = spec.layer_input(l);
+      norm.gamma = ptr(bn->weight);
+      norm.beta = ptr(bn->bias);
+      norm.running_mean = ptr(bn->running_mean);
+      norm.running_var = ptr(bn->running_var);
+      norm.batches_tracked = bn->num_batches_tracked.data_ptr<std::int64_t>();
+      norm.eps = static_cast<float>(o.eps());
+      norm.momentum = static_cast<float>(*o.momentum());
+      if (trained) {
+        norm.dgamma.resize(static_cast<std::size_t>(norm.size));
+        norm.dbeta.resize(static_cast<std::size_t>(norm.size));
+      }
+    }
     layers.push_back(std::move(layer));
   }
 }
 
-void Mlp::forward(const float* x, const float* second, Index n, Tape& t) const {
+void Mlp::forward(const float* x, const float* second, Index n, Tape& t) {
   const std::size_t L = layers.size();
   t.input.resize(L);
   t.output.resize(L);
+  t.normed.resize(L);
+  t.xhat.resize(L);
+  t.inv_std.resize(L);
   const float* in = x;
   for (std::size_t l = 0; l < L; ++l) {
-    const Layer& layer = layers[l];
+    Layer& layer = layers[l];
+    if (Norm& norm = layer.norm; norm.size > 0) {  // normalize the state path, before the second input joins
+      const Index c = norm.size;
+      resize(t.normed[l], n * c);
+      resize(t.inv_std[l], c);
+      if (batch_statistics) {
+        resize(t.xhat[l], n * c);
+        t.mean.resize(static_cast<std::size_t>(c));
+        t.var.resize(static_cast<std::size_t>(c));
+        norm_batch(in, n, c, norm, t.mean.data(), t.var.data(), t.xhat[l].data(), t.inv_std[l].data(),
+                   t.normed[l].data());
+      } else {
+        norm_running(in, n, c, norm, t.inv_std[l].data(), t.normed[l].data());
+      }
+      in = t.normed[l].data();
+    }
     if (static_cast<int>(l) == join) {
       const Index own = layer.in - second_size;
       resize(t.joined, n * layer.in);
@@ -207,6 +325,7 @@ void Mlp::backward(const Tape& t, const float* d_out, Index n, bool weight_grads
   const int L = static_cast<int>(layers.size());
   s.dz.resize(static_cast<std::size_t>(L));
   s.dx.resize(static_cast<std::size_t>(L));
+  s.dn.resize(static_cast<std::size_t>(L));
   const float* d = d_out;  // dL/d(this layer's output), rows d_stride apart
   Index d_stride = layers.back().out;
   for (int l = L - 1; l >= 0; --l) {
@@ -223,14 +342,29 @@ void Mlp::backward(const Tape& t, const float* d_out, Index n, bool weight_grads
     }
     const bool second_here = d_second && l == join;
     const bool more_below = l > 0 && (weight_grads || (d_second && l > join));
-    if (!second_here && !more_below) return;
+    const bool norm_grads = weight_grads && layer.norm.size > 0;  // batch norm's scale and shift
+    if (!second_here && !more_below && !norm_grads) return;
     auto& dx = s.dx[i];
     resize(dx, n * layer.in);
     gemm(false, false, n, layer.in, layer.out, dz.data(), layer.out, layer.W, layer.in, 0.0f, dx.data(), layer.in);
-    if (second_here)
+    if (second_here)  // the second input joins after batch norm: its gradient is dx's last columns
       copy_columns(dx.data() + (layer.in - second_size), layer.in, n, second_size, d_second, second_size, 0);
-    d = dx.data();  // its first columns are dL/d(the previous layer's output)
+    d = dx.data();  // its first columns are dL/d(the previous layer's output), or of its batch norm's
     d_stride = layer.in;
+    if (Norm& norm = layer.norm; norm.size > 0 && (more_below || norm_grads)) {
+      TORCH_CHECK(batch_statistics, "the CPU engine: backward through batch norm in eval mode");
+      const Index c = norm.size;
+      auto& dn = s.dn[i];
+      if (more_below) resize(dn, n * c);
+      s.sums.resize(static_cast<std::size_t>(c));
+      s.sums2.resize(static_cast<std::size_t>(c));
+      norm_backward(d, d_stride, n, c, t.xhat[i].data(), t.inv_std[i].data(), norm.gamma, s.sums.data(),
+                    s.sums2.data(), norm_grads ? norm.dgamma.data() : nullptr,
+                    norm_grads ? norm.dbeta.data() : nullptr, more_below ? dn.data() : nullptr);
+      d = dn.data();
+      d_stride = c;
+    }
+    if (!more_below) return;
   }
 }
 
@@ -249,6 +383,11 @@ void Mlp::forward_one(const float* x, float* y) {
   const float* in = x;
   for (std::size_t l = 0; l < L; ++l) {
     const Layer& layer = layers[l];
+    if (const Norm& norm = layer.norm; norm.size > 0) {  // acting: batch norm with the running statistics
+      resize(one_n_, 2 * norm.size);
+      norm_running(in, 1, norm.size, norm, one_n_.data(), one_n_.data() + norm.size);
+      in = one_n_.data() + norm.size;
+    }
     float* out = y;
     if (l + 1 < L) {
       resize(one_h_[l % 2], layer.out);
@@ -279,7 +418,7 @@ std::string CpuEngine::declines(const NetworkSpec& actor, const NetworkSpec& cri
   return "this build has no BLAS for it (install libopenblas-dev and reconfigure)";
 #else
   if (!device.is_cpu()) return "it runs on the CPU only, and the device is " + device.str();
-  if (actor.batch_norm || critic.batch_norm) return "it does not compute batch normalization (batch_norm = true)";
+  (void)actor, (void)critic;
   return "";
 #endif
 }
@@ -296,14 +435,22 @@ struct CpuEngine::Impl {
     std::vector<Slot> slots;
 
     Trained(cpu::Mlp mlp, AdamState& a) : net(std::move(mlp)), adam(a) {
-      std::size_t i = 0;  // the module's parameters() order: each layer's weight, then its bias
-      for (auto& l : net.layers)
-        for (auto [p, g, n] : {std::tuple{l.W, l.dW.data(), l.out * l.in}, std::tuple{l.b, l.db.data(), l.out}}) {
-          const torch::Tensor& m = adam.exp_avg.at(i), &v = adam.exp_avg_sq.at(i);
-          TORCH_CHECK(m.numel() == n && v.numel() == n, "the CPU engine: Adam's state does not match its parameter");
-          slots.push_back({p, g, m.data_ptr<float>(), v.data_ptr<float>(), n});
-          ++i;
-        }
+      // The module's parameters() order: each layer's weight and bias, then its batch norm's scale and shift.
+      std::size_t i = 0;
+      const auto add = [&](float* p, float* g, cpu::Index n) {
+        const torch::Tensor& m = adam.exp_avg.at(i), &v = adam.exp_avg_sq.at(i);
+        TORCH_CHECK(m.numel() == n && v.numel() == n, "the CPU engine: Adam's state does not match its parameter");
+        slots.push_back({p, g, m.data_ptr<float>(), v.data_ptr<float>(), n});
+        ++i;
+      };
+      for (auto& l : net.layers) {
+        add(l.W, l.dW.data(), l.out * l.in);
+        add(l.b, l.db.data(), l.out);
+        if (l.norm.size == 0) continue;
+        add(l.norm.gamma, l.norm.dgamma.data(), l.norm.size);
+        add(l.norm.beta, l.norm.dbeta.data(), l.norm.size);
+      }
+      TORCH_CHECK(i == adam.exp_avg.size(), "the CPU engine: Adam's state has other parameters than the network");
     }
     // optimizer.step(): Adam on each parameter, the step count shared.
     void step() {
@@ -335,6 +482,11 @@ struct CpuEngine::Impl {
       const auto& s = source.layers[l];
       cpu::soft_update(t.W, s.W, t.out * t.in, tau);
       cpu::soft_update(t.b, s.b, t.out, tau);
+      if (t.norm.size == 0) continue;  // batch norm: its scale and shift, and its running statistics
+      for (auto [to, from] : {std::pair{t.norm.gamma, s.norm.gamma}, std::pair{t.norm.beta, s.norm.beta},
+                              std::pair{t.norm.running_mean, s.norm.running_mean},
+                              std::pair{t.norm.running_var, s.norm.running_var}})
+        cpu::soft_update(to, from, t.norm.size, tau);
     }
   }
 

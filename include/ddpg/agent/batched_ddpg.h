@@ -48,8 +48,8 @@ class BatchedDDPG final : public Update {
   // hyperparameters but the per-agent ones (actor_lr, critic_lr, tau: [K] tensors here), the env (its
   // shapes) and the device. Noise, budgets and seeds are each run's own anyway.
   static const std::vector<std::string>& shared_keys();
-  // Why BatchedDDPG cannot train agents of these specs ("" when it can): it computes dense layers,
-  // not batch normalization.
+  // Why BatchedDDPG cannot train agents of these specs ("" when it can). It computes every network a
+  // NetworkSpec describes, batch norm included; the seam stays for the next kind of layer.
   static std::string declines(const NetworkSpec& actor, const NetworkSpec& critic);
 
   // One agent per start state, each trained from it: they share shared_keys() (their configs'
@@ -91,26 +91,49 @@ class BatchedDDPG final : public Update {
   struct Layer {
     std::int64_t in, out;
     Activation activation;
+    std::int64_t norm = 0;  // the width of the batch norm on its state-path input; 0: none
+  };
+  // A module parameter (in its parameters() order) as a block of flat: [K, per_agent] at offset.
+  struct Block {
+    std::int64_t offset, per_agent;
+    std::vector<std::int64_t> shape;  // one agent's
   };
   struct Net {
     std::vector<Layer> layers;
     int join = -1;
-    torch::Tensor flat;               // every agent's parameters, layer by layer (make_net)
+    torch::Tensor flat;               // every agent's parameters, parameter by parameter (make_net)
+    std::vector<Block> blocks;        // flat's blocks, in the module's parameters() order
     std::vector<torch::Tensor> W, b;  // per layer: blocks of flat, [K, out, in] and [K, out]
+    std::vector<torch::Tensor> gamma, beta;  // per layer with batch norm: blocks of flat, [K, norm]
     torch::Tensor agent_of;           // the agent of each element of flat
     torch::Tensor grad;               // like flat; W's and b's .grad are its blocks (trained networks)
     torch::Tensor exp_avg, exp_avg_sq, step;  // Adam's state, step [K] (trained networks)
     torch::Tensor lr;                         // [K] float64, each agent's learning rate (trained networks)
     torch::optim::AdamOptions options{1e-3};  // betas, eps and weight decay, shared
+    // Batch norm: whether the module is in train mode (each minibatch's statistics; the targets
+    // with target_batch_norm = "batch"), its eps and momentum, and per layer the running mean and
+    // variance [K, norm] as blocks of `running` (what the targets follow), and the batches each
+    // agent's network has normalized (num_batches_tracked), [K] int64.
+    bool batch_statistics = false;
+    double eps = 1e-5, momentum = 0.1;
+    torch::Tensor running, running_agent_of, batches_tracked;
+    std::vector<torch::Tensor> running_mean, running_var;
   };
-  Net make_net(const NetworkSpec& spec, bool trained) const;
-  torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {}) const;
+  Net make_net(const NetworkImpl& module, bool trained) const;
+  // The network on x [K, N, in] (and the second input where it joins). `track` [K] bool defined: batch
+  // norm in train mode, normalizing with each agent's minibatch statistics and moving the running ones
+  // of the agents it marks; undefined: with the running statistics (eval mode).
+  torch::Tensor forward(const Net& net, const torch::Tensor& x, const torch::Tensor& second = {},
+                        const torch::Tensor& track = {}) const;
+  // The mode a target network normalizes in (its module's): `updating` in train mode, else undefined.
+  static torch::Tensor target_track(const Net& net, const torch::Tensor& updating);
   void make_calls(GraphOptions graphs, bool cuda_graphs);
   void update_on_device(bool with_actor);  // the update itself, on batch_ and updating_
   void act_on_device();
-  // Agent k's slice of a network, as one tensor per module parameter (each layer's weight, then bias).
-  static void copy_slice(const Net& net, std::int64_t k, const torch::nn::Module& to);
-  static void load_slice(Net& net, std::int64_t k, const torch::nn::Module& from);
+  // Agent k's slice of a network, as the module's parameters and batch norm buffers.
+  void copy_slice(const Net& net, std::int64_t k, const NetworkImpl& to) const;
+  void load_slice(Net& net, std::int64_t k, const NetworkImpl& from);
+  // Agent k's part of a tensor laid out as flat (flat, Adam's moments), for module parameter `param`.
   torch::Tensor agent_block(const Net& net, const torch::Tensor& flat, std::int64_t k, std::size_t param) const;
 
   std::int64_t k_, obs_, act_, batch_size_;

@@ -11,9 +11,11 @@
 // It gives the same training as the reference up to float rounding, not the
 // same bits: tests/cpu_engine_test.cpp holds each piece to a float32 rounding
 // budget against its LibTorch op and checks whole agents against the
-// reference. It runs any network a NetworkSpec describes (networks.h) but batch
-// normalization: any number of dense layers with ReLU, tanh or no activation,
-// and one second input joined by concatenation.
+// reference. It runs any network a NetworkSpec describes (networks.h): any
+// number of dense layers with ReLU, tanh or no activation, one second input
+// joined by concatenation, and the paper's batch normalization in the modes the
+// reference's modules are in (train: each minibatch's statistics; eval: the
+// running ones).
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -71,23 +73,29 @@ using Index = std::int64_t;
 // One network's forward and backward pass over its parameters' memory.
 class Mlp {
  public:
-  // The network its spec describes, over the module's parameter memory (which never moves); trained:
-  // keeps gradient buffers (for the networks that Adam updates).
+  // The network its spec describes, over the module's parameter and buffer memory (which never moves);
+  // trained: keeps gradient buffers (for the networks that Adam updates). Batch norm runs in the mode
+  // the module is in, as its forward() would: train mode normalizes with each minibatch's statistics
+  // and moves the running ones (the module's buffers), eval mode uses the running ones.
   Mlp(const NetworkImpl& network, bool trained);
 
   // What a forward pass keeps for the backward pass; reused from call to call.
   struct Tape {
-    std::vector<const float*> input;         // each layer's input
+    std::vector<const float*> input;         // each layer's input (to its Linear)
     std::vector<std::vector<float>> output;  // each layer's activation output
     std::vector<float> joined;               // concat(previous, second input) where it joins
+    // Batch norm, per layer that has it: its output, x-hat = (x - mean) / sqrt(var + eps), 1 / sqrt(var + eps).
+    std::vector<std::vector<float>> normed, xhat, inv_std;
+    std::vector<double> mean, var;
     const float* out() const { return output.back().data(); }
   };
   struct Scratch {
-    std::vector<std::vector<float>> dz, dx;
-    std::vector<double> sums;
+    std::vector<std::vector<float>> dz, dx, dn;
+    std::vector<double> sums, sums2;
   };
 
-  void forward(const float* x, const float* second, Index rows, Tape& tape) const;
+  // In train mode it moves batch norm's running statistics, as the module's forward() does.
+  void forward(const float* x, const float* second, Index rows, Tape& tape);
   // From dL/d(output) [rows, out]: with weight_grads, every layer's dW and db;
   // with d_second, dL/d(second input) [rows, second size]. Stops where nothing more is needed.
   void backward(const Tape& tape, const float* d_out, Index rows, bool weight_grads, float* d_second,
@@ -97,21 +105,31 @@ class Mlp {
   void forward_one(const float* x, float* y);
   void weights_changed() { one_stale_ = true; }
 
+  // A BatchNorm1d on a layer's state-path input, over the module's memory.
+  struct Norm {
+    Index size = 0;  // 0: the layer has none
+    float *gamma = nullptr, *beta = nullptr, *running_mean = nullptr, *running_var = nullptr;
+    std::int64_t* batches_tracked = nullptr;
+    float eps = 1e-5f, momentum = 0.1f;
+    std::vector<float> dgamma, dbeta;  // gradients, when trained
+  };
   struct Layer {
     Activation activation;
     Index in = 0, out = 0;
     float *W = nullptr, *b = nullptr;
     std::vector<float> dW, db;  // gradients, when trained
+    Norm norm;
   };
   std::vector<Layer> layers;
   int join = -1;  // the layer whose input is concat(previous, second input)
   Index second_size = 0;
+  bool batch_statistics = false;  // batch norm in train mode (the module's mode when built)
 
  private:
   // forward_one's transposed weights and its hidden rows.
   std::vector<std::vector<float>> one_wt_;
   bool one_stale_ = true;
-  std::vector<float> one_h_[2];
+  std::vector<float> one_h_[2], one_n_;
 };
 
 // One step of torch::optim::Adam (no AMSGrad) on one parameter tensor of n
