@@ -60,13 +60,14 @@ class BadInput(unittest.TestCase):
         r = harness.ddpg("bench", "--env", "HalfCheetah-v4", "--quick", "--steps", "300", "--json", check=True)
         rows = {row["name"]: row for row in json.loads(r.stdout)["results"]}
         self.assertEqual(sorted(rows), sorted(f"train HalfCheetah-v4, {arm}" for arm in (
-            "cleanrl preset", "cleanrl preset, reference", "paper preset, reference", "paper preset, no batch norm",
-            "paper preset, no batch norm, reference")))
+            "cleanrl preset", "cleanrl preset, reference", "paper preset", "paper preset, reference",
+            "paper preset, no batch norm", "paper preset, no batch norm, reference")))
         for row in rows.values():
             self.assertGreater(row["value"], 0, row["name"])
-        # Batch norm: the engine declines it, and the one row says so.
-        self.assertIn("the CPU engine declines it", rows["train HalfCheetah-v4, paper preset, reference"]["note"])
-        self.assertIn("CPU engine", rows["train HalfCheetah-v4, cleanrl preset"]["note"])
+        # Batch norm trains on the engine too; each row names its path.
+        for arm in ("cleanrl preset", "paper preset", "paper preset, no batch norm"):
+            self.assertIn("CPU engine", rows[f"train HalfCheetah-v4, {arm}"]["note"])
+            self.assertTrue(rows[f"train HalfCheetah-v4, {arm}, reference"]["note"].endswith("reference"))
         self.expect_error(["bench", "--env", "Nope-v0"], "unknown environment", "'Nope-v0'")
 
     def test_env_list(self):

@@ -109,6 +109,19 @@ class Group(unittest.TestCase):
             for name in ["eval.csv", "agent.pt"]:
                 self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
 
+    def test_a_batch_norm_group_trains_each_run_as_it_trains_alone(self):
+        # The paper's preset, batch norm and all, as one batched group of 3: each seed the bytes it trains
+        # as a group of one, its running statistics in agent.pt and actor.pt included.
+        run = ["--preset", "paper", "--set", "episodes=3", "--set", "test_every=1",
+               "--set", "test_episodes=1", "--set", "checkpoint_every=0"]
+        group, alone = harness.tmp("bn-group"), harness.tmp("bn-alone")
+        r = harness.ddpg("train", "--seeds", "1-3", *run, "--out", group, check=True)
+        self.assertIn("3 runs as one batched group on cpu", r.stdout)
+        harness.ddpg("train", "--seeds", "2", *run, "--out", alone, check=True)
+        same_run(self, os.path.join(group, "seed2"), os.path.join(alone, "seed2"))
+        self.assertFalse(filecmp.cmp(os.path.join(group, "seed1", "agent.pt"), os.path.join(group, "seed2", "agent.pt"),
+                                     shallow=False))
+
     def test_a_finished_group_resumes_to_nothing(self):
         r = harness.ddpg("train", "--resume", self.alone, check=True)
         self.assertIn("done: 1 runs", r.stdout)
