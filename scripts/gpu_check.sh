@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
 #   bash scripts/gpu_check.sh [build] [test|unit] [bench] [mujoco] [study] [study50] [noise50] [sweeps]
-#                             [mujoco_study] [collect] [tests_batched] [all]   (all: build test bench)
+#                             [mujoco_study] [collect] [tests_batched] [batch_norm] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
@@ -14,6 +14,8 @@
 #          (setsid) into build-cuda/studies/NAME and returns: it trains on while the machine is held
 #          (the device keeps such a process until the machine goes back); poll with `collect`. JOBS=1: one
 #          group at a time, in the study's order (HalfCheetah first), each at the card's full speed
+# batch_norm: the CUDA tests (the graphed and eager update, and an agent against the CPU reference, each with
+#          the paper's batch norm too) and where a paper-preset group step's time goes (HalfCheetah, K = 1, 10)
 # tests_batched: 10-seed groups (report Pendulum, cleanrl Hopper) trained with test_actor = exported and
 #          = batched side by side: wall times, and how far the two tests' returns differ
 # collect: the study's status, log and records so far (config, episodes, eval, summary, actor.pt, no
@@ -110,6 +112,14 @@ if want mujoco; then
   $DDPG bench --device cuda --group 1,10,30 --preset cleanrl --env HalfCheetah-v4 --steps 4000 | tee "$OUT/profile_hc.md"
   stamp "where a group step's time goes: report preset"
   $DDPG bench --device cuda --group 1,10,200 --steps 2000 | tee "$OUT/profile_report.md"
+fi
+
+if want batch_norm; then
+  stamp "batch norm on CUDA: the CUDA tests (each with and without batch norm) and the engine's batch norm tests"
+  build-cuda/tests/ddpg_tests --gtest_filter='Cuda.*:CpuEngine.*BatchNorm*' > "$OUT/batch_norm_unit.log" 2>&1
+  grep -E "^\[ +(OK|FAILED|PASSED|SKIPPED) |agree|differ|Failure" "$OUT/batch_norm_unit.log" | head -40
+  stamp "where a group step's time goes: the paper preset (batch norm) on HalfCheetah"
+  $DDPG bench --device cuda --group 1,10 --preset paper --env HalfCheetah-v4 --steps 3000 | tee "$OUT/profile_paper.md"
 fi
 
 STUDY="${STUDY:-studies/mujoco.toml}"
