@@ -158,7 +158,6 @@ DDPG_CLONES void transpose(const float* __restrict W, float* __restrict WT, Inde
         for (Index i = i0; i < std::min(i0 + T, in); ++i) WT[i * out + o] = W[o * in + i];
 }
 
-
 // Batch norm in train mode on x [n, c]: each column's mean and biased variance over the rows, in
 // double as LibTorch's CPU kernel accumulates them; y = gamma x-hat + beta. The running statistics
 // move by the momentum, the variance's unbiased (BatchNorm1d's update), and the batch count by one.
@@ -195,7 +194,8 @@ DDPG_CLONES void norm_batch(const float* __restrict x, Index n, Index c, Mlp::No
 // Batch norm in eval mode: y = (x - running mean) gamma / sqrt(running var + eps) + beta.
 DDPG_CLONES void norm_running(const float* __restrict x, Index n, Index c, const Mlp::Norm& norm,
                               float* __restrict scale, float* __restrict y) {
-  for (Index j = 0; j < c; ++j) scale[j] = norm.gamma[j] / std::sqrt(norm.running_var[j] + norm.eps);
+  for (Index j = 0; j < c; ++j)
+    scale[j] = static_cast<float>(norm.gamma[j] / std::sqrt(static_cast<double>(norm.running_var[j]) + norm.eps));
   for (Index r = 0; r < n; ++r)
     for (Index j = 0; j < c; ++j) y[r * c + j] = (x[r * c + j] - norm.running_mean[j]) * scale[j] + norm.beta[j];
 }
@@ -268,8 +268,8 @@ Mlp::Mlp(const NetworkImpl& network, bool trained)
       norm.running_mean = ptr(bn->running_mean);
       norm.running_var = ptr(bn->running_var);
       norm.batches_tracked = bn->num_batches_tracked.data_ptr<std::int64_t>();
-      norm.eps = static_cast<float>(o.eps());
-      norm.momentum = static_cast<float>(*o.momentum());
+      norm.eps = o.eps();
+      norm.momentum = *o.momentum();
       if (trained) {
         norm.dgamma.resize(static_cast<std::size_t>(norm.size));
         norm.dbeta.resize(static_cast<std::size_t>(norm.size));

@@ -110,7 +110,7 @@ class Mlp {
     Index size = 0;  // 0: the layer has none
     float *gamma = nullptr, *beta = nullptr, *running_mean = nullptr, *running_var = nullptr;
     std::int64_t* batches_tracked = nullptr;
-    float eps = 1e-5f, momentum = 0.1f;
+    double eps = 1e-5, momentum = 0.1;  // the module's, in double as LibTorch's kernel has them
     std::vector<float> dgamma, dbeta;  // gradients, when trained
   };
   struct Layer {
