@@ -241,6 +241,35 @@ TEST(BatchedDDPG, TrainsBatchNormInGroups) {
   EXPECT_EQ(choose_update(c, torch::kCPU, /*group=*/true).path, UpdatePath::kBatched);
 }
 
+// A batch-norm agent moves out of its group into a group of its own (what a regrouped tail does), running
+// statistics and batch counts with it, and trains on there bit for bit as it would have in the first.
+TEST(BatchedDDPG, ABatchNormAgentMovesToAnotherGroupAndTrainsOnAlike) {
+  const int obs = 3, act = 2;
+  Config c = paper_preset();
+  c.batch_size = 64;
+  c.seed = 7;
+  Config d = c;
+  d.seed = 8;
+  auto group = test::batched({c, d}, obs, act, torch::kCPU);
+  const auto data = batches(6, c.batch_size, obs, act, 21);
+  const auto step = [&](Update& u, std::int64_t agents, std::size_t i) {
+    for (std::int64_t k = 0; k < agents; ++k) put_rows(data[i], u.minibatch(k));
+    u.update(std::vector<bool>(static_cast<std::size_t>(agents), true));
+  };
+  for (std::size_t i = 0; i < 3; ++i) step(*group, 2, i);
+  auto moved = make_batched_update({&group->agent(1)}, torch::kCPU);
+  for (std::size_t i = 3; i < 6; ++i) {
+    step(*group, 2, i);
+    step(*moved, 1, i);
+  }
+  auto stayed = test::agent_of(d, obs, act), went = test::agent_of(d, obs, act), start = test::agent_of(d, obs, act);
+  group->copy_agent(1, *stayed);
+  went->assign(moved->agent(0));
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_TRUE(torch::equal(test::nets(*stayed)[i], test::nets(*went)[i])) << "network " << i;
+  EXPECT_EQ(went->critic()->norm[0]->num_batches_tracked.item<std::int64_t>(), 12);
+  EXPECT_FALSE(torch::equal(went->critic_target()->norm[0]->running_var, start->critic_target()->norm[0]->running_var));
+}
+
 // ---- the capture and its fallback, with a stand-in for CUDA's graph API -----------------------
 
 // Records the work at capture and runs it at replay, as a graph would; or fails the way a
