@@ -155,6 +155,12 @@ TEST(Config, ErrorsNameTheKeyAndSource) {
     apply_override(d, ok);
     EXPECT_EQ(error_of([&] { validate(d, "x"); }), "") << ok;
   }
+  Config one_row = paper_preset();  // batch norm needs two rows a minibatch
+  one_row.batch_size = 1;
+  msg = error_of([&] { validate(one_row, "x"); });
+  EXPECT_NE(msg.find("'batch_size' must be >= 2 with batch_norm = true"), std::string::npos) << msg;
+  one_row.batch_norm = false;
+  EXPECT_EQ(error_of([&] { validate(one_row, "x"); }), "");
   Config one_layer;
   apply_override(one_layer, "critic_hidden=64");
   apply_override(one_layer, "critic_action_layer=3");

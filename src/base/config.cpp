@@ -374,6 +374,8 @@ void validate(const Config& c, const std::string& source) {
   if (!(c.tau > 0 && c.tau <= 1)) fail("tau", "must be in (0, 1]");
   if (c.buffer_size < 1) fail("buffer_size", "must be >= 1");
   if (c.batch_size < 1) fail("batch_size", "must be >= 1");
+  if (c.batch_norm && c.batch_size < 2)  // LibTorch refuses it in train mode; the fast paths would divide by zero
+    fail("batch_size", "must be >= 2 with batch_norm = true (one row has no variance to normalize by)");
   if (c.batch_size > c.buffer_size) fail("batch_size", fmt::format("({}) must not exceed buffer_size ({})", c.batch_size, c.buffer_size));
   if (!(c.actor_lr > 0 && std::isfinite(c.actor_lr))) fail("actor_lr", "must be > 0");
   if (!(c.critic_lr > 0 && std::isfinite(c.critic_lr))) fail("critic_lr", "must be > 0");
