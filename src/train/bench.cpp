@@ -105,7 +105,7 @@ std::vector<BenchRow> task_training_rows(const BenchOptions& o) {
       const UpdateChoice choice = choose_update(e, resolve_device(o.device));
       const bool fast = choice.path == UpdatePath::kCpuEngine;
       const bool on_cpu = resolve_device(o.device).is_cpu();
-      // Where the CPU engine declines the network (batch norm), the reference row alone says why.
+      // Where the CPU engine declines the network, the reference row alone says why.
       if (e.engine == "auto" && !fast && on_cpu) {
         declined = choice.why.substr(choice.why.find("declines: ") + 10);
         continue;
