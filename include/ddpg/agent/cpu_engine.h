@@ -96,7 +96,8 @@ class Mlp {
 
   // In train mode it moves batch norm's running statistics, as the module's forward() does.
   void forward(const float* x, const float* second, Index rows, Tape& tape);
-  // From dL/d(output) [rows, out]: with weight_grads, every layer's dW and db;
+  // From dL/d(output) [rows, out]: with weight_grads, every layer's dW and db (and its batch norm's
+  // dgamma and dbeta, through the minibatch statistics of the last forward());
   // with d_second, dL/d(second input) [rows, second size]. Stops where nothing more is needed.
   void backward(const Tape& tape, const float* d_out, Index rows, bool weight_grads, float* d_second,
                 Scratch& scratch);
