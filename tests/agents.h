@@ -44,11 +44,12 @@ inline std::vector<torch::Tensor> nets(const AgentState& a) {
   return {flat(*a.actor()), flat(*a.critic()), flat(*a.actor_target()), flat(*a.critic_target())};
 }
 
-// The report preset with this seed, on the reference path.
-inline Config reference_config(std::uint64_t seed) {
+// The report preset with this seed, on the reference path; with the paper's batch norm where asked.
+inline Config reference_config(std::uint64_t seed, bool batch_norm = false) {
   Config c;
   c.seed = seed;
   c.engine = "reference";
+  c.batch_norm = batch_norm;
   return c;
 }
 

@@ -117,16 +117,10 @@ TEST(BatchedDDPG, OneAgentTrainsLikeTheReference) {
 // A seed's agent is the same, bit for bit, alone or beside others, and an agent
 // that does not update this step keeps everything as it was.
 // With batch norm too: an agent's running statistics move only with its own minibatches.
-Config never_mix_config(std::uint64_t seed, bool batch_norm) {
-  Config c = test::reference_config(seed);
-  c.batch_norm = batch_norm;
-  return c;
-}
-
 TEST(BatchedDDPG, AgentsNeverMix) {
   for (const bool bn : {false, true}) {
   SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
-  const auto reference_config = [bn](std::uint64_t seed) { return never_mix_config(seed, bn); };
+  const auto reference_config = [bn](std::uint64_t seed) { return test::reference_config(seed, bn); };
   const int obs = 3, act = 1;
   const std::vector<Config> three = {reference_config(1), reference_config(2), reference_config(3)};
   auto group_ptr = test::batched(three, obs, act, torch::kCPU), alone_ptr = test::batched({reference_config(2)}, obs, act, torch::kCPU);

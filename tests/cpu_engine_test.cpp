@@ -270,12 +270,16 @@ struct SideBySide {
   std::vector<UpdateStats> engine_stats, reference_stats;  // per update
 };
 
-SideBySide train_side_by_side(Config c, int obs, int act, int updates, const Config* engine_config = nullptr) {
+// engine_config: the engine's agent of another config; change_engine: a change to the engine's agent
+// before the engine is built on it (its modules' options, say).
+SideBySide train_side_by_side(Config c, int obs, int act, int updates, const Config* engine_config = nullptr,
+                              const std::function<void(AgentState&)>& change_engine = {}) {
   const Config e = engine_config ? *engine_config : c;
   torch::manual_seed(3);
   AgentState engine_state(e, obs, act, torch::kCPU);
   torch::manual_seed(3);
   AgentState reference_state(c, obs, act, torch::kCPU);
+  if (change_engine) change_engine(engine_state);
   EXPECT_EQ(ddpg::CpuEngine::declines(engine_state.actor()->spec, engine_state.critic()->spec, torch::kCPU), "");
   ddpg::CpuEngine engine(engine_state);
   ReferenceUpdate reference(reference_state);
@@ -392,22 +396,7 @@ TEST_F(CpuEngine, WholeAgentBudgetCatchesABatchNormDifference) {
   Config c = paper_preset();
   c.batch_size = 100;
   const auto trained = [&](const std::function<void(AgentState&)>& change) {
-    torch::manual_seed(3);
-    AgentState engine_state(c, 3, 2, torch::kCPU);
-    torch::manual_seed(3);
-    AgentState reference_state(c, 3, 2, torch::kCPU);
-    change(engine_state);
-    ddpg::CpuEngine engine(engine_state);
-    ReferenceUpdate reference(reference_state);
-    SideBySide out;
-    out.start = test::nets(reference_state);
-    for (const auto& b : random_batches(kUpdates, c.batch_size, 3, 2)) {
-      engine.update(b, true);
-      reference.update(b, true);
-    }
-    out.engine = test::nets(engine_state);
-    out.reference = test::nets(reference_state);
-    return out;
+    return train_side_by_side(c, 3, 2, kUpdates, nullptr, change);
   };
   const auto each_norm = [](AgentState& s, const std::function<void(torch::nn::BatchNorm1dImpl&)>& f) {
     for (NetworkImpl* net : {static_cast<NetworkImpl*>(s.actor().ptr().get()),

@@ -35,19 +35,12 @@ void fill_rows(BatchedDDPG& b, std::int64_t k, std::uint64_t seed) {
   std::copy_n(rows.data_ptr<float>(), rows.numel(), b.minibatch(k));
 }
 
-// The report preset, or with the paper's batch norm (which moves running statistics inside the graph).
-Config with_norm(std::uint64_t seed, bool batch_norm) {
-  Config c = test::reference_config(seed);
-  c.batch_norm = batch_norm;
-  return c;
-}
-
 // The captured graph replays what the update does when it runs as it is: the same kernels.
 TEST(Cuda, TheGraphedUpdateIsTheEagerUpdate) {
   REQUIRE_CUDA();
   for (const bool bn : {false, true}) {
   SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
-  const std::vector<Config> configs = {with_norm(1, bn), with_norm(2, bn)};
+  const std::vector<Config> configs = {test::reference_config(1, bn), test::reference_config(2, bn)};
   std::vector<Config> eager_configs = configs;
   for (auto& c : eager_configs) c.cuda_graphs = false;
   std::vector<std::string> warnings;
@@ -93,7 +86,7 @@ TEST(Cuda, AnAgentTrainsLikeTheCpuReferenceAndLikeItselfInAGroup) {
   REQUIRE_CUDA();
   for (const bool bn : {false, true}) {
   SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
-  const auto config = [bn](std::uint64_t seed) { return with_norm(seed, bn); };
+  const auto config = [bn](std::uint64_t seed) { return test::reference_config(seed, bn); };
   const int updates = 10;
   auto reference = test::agent_of(config(2), 3, 1);
   ReferenceUpdate reference_update(*reference);
