@@ -101,14 +101,25 @@ def sections_of(text):
     return [(p.splitlines()[0].lstrip("# ").strip(), p) for p in parts]
 
 
+def report_stamp(records, ddpg):
+    """sha256 over the records and the `ddpg` that reports them (the program and the project's libraries beside
+    it, where the report's code lives): a rebuilt binary makes a scratch study stale as new records do."""
+    h = hashlib.sha256()
+    binary = shutil.which(ddpg) or ddpg
+    libraries = sorted(glob.glob(os.path.join(os.path.dirname(os.path.realpath(binary)), "libddpg*.so*")))
+    for path in [records, binary] + libraries:
+        with open(path, "rb") as f:
+            h.update(hashlib.sha256(f.read()).digest())
+    return h.hexdigest()
+
+
 def regenerate(args, name, failures):
     """The study's report, regenerated from its records into the scratch directory; its directory."""
     out = os.path.join(args.work, name)
     records = os.path.join(args.studies, name, "records.tar.xz")
-    with open(records, "rb") as f:
-        stamp = hashlib.sha256(f.read()).hexdigest()
+    stamp = report_stamp(records, args.ddpg)
     stamp_file = os.path.join(args.work, name + ".records.sha256")
-    # A scratch directory is reused only while it holds these very records.
+    # A scratch directory is reused only while it holds these very records, reported by this very binary.
     if not (os.path.isdir(out) and os.path.exists(stamp_file) and same_text(stamp_file, stamp)):
         shutil.rmtree(out, ignore_errors=True)
         for made in (".made", ".views"):
