@@ -79,13 +79,30 @@ class Render(unittest.TestCase):
         for n in names:  # same seed, same frames
             with open(os.path.join(out, n), "rb") as f, open(os.path.join(again, n), "rb") as g:
                 self.assertEqual(f.read(), g.read(), n)
-        for env in ("Hopper-v4", "Walker2d-v4", "InvertedPendulum-v4", "Reacher-v4"):
+        for env in ("Hopper-v4", "Walker2d-v4", "InvertedPendulum-v4", "Reacher-v4", "Humanoid-v4", "Pusher-v4"):
             with self.subTest(env=env):
                 gif = os.path.join(harness.ARGS.tmp, env + ".gif")
                 self.render("--random", "--env", env, "--every", "20", "--width", "64", "--height", "48", "--out", gif)
                 im = Image.open(gif)
                 self.assertEqual(im.size, (64, 48))
                 self.assertGreater(len(set(im.convert("RGB").getdata())), 20, "a blank frame")
+
+    def test_pusher_is_seen_from_its_viewer_setup_distance(self):
+        if "the MuJoCo tasks by MuJoCo's renderer" not in harness.ddpg("--version", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo or OSMesa")
+        out = harness.tmp("pusher")
+        self.render("--random", "--env", "Pusher-v4", "--seed", "0", "--every", "100", "--width", "160",
+                    "--height", "160", "--out", out)
+        frame = Image.open(os.path.join(out, sorted(os.listdir(out))[0])).convert("RGB")
+        pixels = list(frame.getdata())
+        # Gymnasium's viewer_setup puts the free camera 4.0 from the geoms' median: the table small, black
+        # around it, the red goal (rgba 1 0 0) a few pixels. Measured at 160x160: 82% black and 27 red pixels;
+        # at the model's extent 49% and 108; MuJoCo's default free camera 29% and 166.
+        black = sum(1 for r, g, b in pixels if r + g + b < 30)
+        red = sum(1 for r, g, b in pixels if r > 120 and g < 60 and b < 60)
+        self.assertGreater(black / len(pixels), 0.7, "the camera is not pulled back to distance 4")
+        self.assertGreater(red, 5, "no goal in the frame")
+        self.assertLess(red, 60, "the goal is drawn too large for distance 4")
 
     def test_policy_rollout_and_train_render_every(self):
         run = harness.tmp("run")
