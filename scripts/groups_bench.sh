@@ -26,24 +26,32 @@ awk -v steps="$STEPS" -v warmup="$WARMUP" '
   inset && /^(total_timesteps|warmup_steps|test_every|test_episodes|keep_best|checkpoint_every) *=/ { next }
   { print }' "$STUDY" > "$work/study.toml"
 # The group files, as ddpg study plans them (--dry-run: written, nothing trained).
-"$DDPG" study --config "$work/study.toml" --out "$work/plan" "${where[@]}" --dry-run > "$work/plan.log"
+"$DDPG" study --config "$work/study.toml" --out "$work/plan" "${where[@]}" --dry-run > "$work/plan.log" 2>&1 ||
+  { echo "groups_bench: ddpg study --dry-run failed:"; tail -5 "$work/plan.log"; exit 1; }
 mapfile -t groups < <(ls "$work/plan/groups"/*.toml | sort)
 runs_of() { grep -c '^\[\[run\]\]' "$1"; }
 fresh() { rm -rf "$work/plan/runs"; }
 total_runs() { local n=0; for g in "$@"; do n=$((n + $(runs_of "$g"))); done; echo "$n"; }
+# awk, not bc: the lease of 2026-12-24 (19:53 UTC, H200) printed this table's header and no row, its error lost;
+# a missing bc on the GPU machine's image is the likely cause (not confirmed there), and awk is there.
+calc() { awk "BEGIN { printf \"%.6f\", $1 }"; }
 alone=0
 row() {  # name, seconds, runs
   local steps=$(( $3 * STEPS )) rate
-  rate=$(echo "$steps / $2" | bc -l)
+  # timed's own exit leaves only its $(...): stop here, on stdout too, so the table's file says why.
+  if [ -z "$2" ]; then
+    echo "groups_bench: '$1' did not run: see the lines before on stderr"; echo "groups_bench: '$1' did not run" >&2; exit 1
+  fi
+  rate=$(calc "$steps / $2")
   [ "$alone" = 0 ] && alone=$rate
-  printf '| %s | %d | %.1f | %.0f | %.2fx |\n' "$1" "$steps" "$2" "$rate" "$(echo "$rate / $alone" | bc -l)"
+  printf '| %s | %d | %.1f | %.0f | %.2fx |\n' "$1" "$steps" "$2" "$rate" "$(calc "$rate / $alone")"
 }
 timed() {  # then the command; prints its wall seconds
   local t0 t1
   t0=$(date +%s.%N)
   "$@" > "$work/last.log" 2>&1 || { echo "groups_bench: failed: $*" >&2; tail -5 "$work/last.log" >&2; exit 1; }
   t1=$(date +%s.%N)
-  echo "$t1 - $t0" | bc -l
+  calc "$t1 - $t0"
 }
 apart() {  # each group file in its own process, all at once
   local pids=()

@@ -23,6 +23,6 @@ for round in $(seq 1 "$ROUNDS"); do
     t0=$(date +%s.%N)
     "$DDPG" train --group "$work/$regroup/group.toml" > "$work/$regroup.log"
     t1=$(date +%s.%N)
-    echo "round $round regroup_tail=$regroup: $(echo "$t1 - $t0" | bc) s$(grep -c '^regrouped' "$work/$regroup.log" | sed 's/^/, regroups: /')"
+    echo "round $round regroup_tail=$regroup: $(awk "BEGIN { print $t1 - $t0 }") s$(grep -c '^regrouped' "$work/$regroup.log" | sed 's/^/, regroups: /')"
   done
 done
