@@ -19,6 +19,10 @@ class Render(unittest.TestCase):
     def render(self, *args, check=True):
         return harness.ddpg("render", *args, check=check)
 
+    def skip_unless_mujoco_is_drawn(self):
+        if "the MuJoCo tasks by MuJoCo's renderer" not in harness.ddpg("--version", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo or OSMesa")
+
     def test_gif_size_frames_and_motion(self):
         out = os.path.join(harness.ARGS.tmp, "random.gif")
         self.render("--random", "--env", "Pendulum-v1", "--seed", "3", "--width", "160", "--height", "120", "--out", out)
@@ -56,8 +60,7 @@ class Render(unittest.TestCase):
         self.assertGreaterEqual(im.n_frames, 2)
 
     def test_mujoco_tasks_through_mujocos_renderer(self):
-        if "the MuJoCo tasks by MuJoCo's renderer" not in harness.ddpg("--version", check=True).stdout:
-            self.skipTest("this ddpg was built without MuJoCo or OSMesa")
+        self.skip_unless_mujoco_is_drawn()
         out = harness.tmp("cheetah")
         self.render("--random", "--env", "HalfCheetah-v4", "--seed", "0", "--every", "250", "--width", "160",
                     "--height", "120", "--out", out)
@@ -88,8 +91,7 @@ class Render(unittest.TestCase):
                 self.assertGreater(len(set(im.convert("RGB").getdata())), 20, "a blank frame")
 
     def test_pusher_is_seen_from_its_viewer_setup_distance(self):
-        if "the MuJoCo tasks by MuJoCo's renderer" not in harness.ddpg("--version", check=True).stdout:
-            self.skipTest("this ddpg was built without MuJoCo or OSMesa")
+        self.skip_unless_mujoco_is_drawn()
         out = harness.tmp("pusher")
         self.render("--random", "--env", "Pusher-v4", "--seed", "0", "--every", "100", "--width", "160",
                     "--height", "160", "--out", out)
