@@ -578,7 +578,7 @@ class ShippedStudies(unittest.TestCase):
     RUNS = {"report": (4, 10), "report50": (4, 50), "ablations": (4, 10), "slumps": (7, 50),
             "sensitivity": (22, 20), "noise": (14, 20), "noise50": (10, 50), "mujoco": (6, 10), "mujoco_paper": (6, 10),
             "replay": (4, 20), "replay100": (4, 100), "batch_norm_paths": (2, 5), "mujoco_paper_100k": (2, 10),
-            "mujoco_cpu": (2, 2)}
+            "mujoco_cpu": (3, 2)}
 
     def test_each_study_file_expands_into_the_runs_its_docs_promise(self):
         files = sorted(glob.glob(os.path.join(harness.ARGS.source, "studies", "*.toml")))
