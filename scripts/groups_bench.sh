@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# How a study's batched groups share one GPU. The groups of STUDY (default studies/mujoco.toml: cleanrl
-# HalfCheetah-v4, Hopper-v4 and Walker2d-v4, 10 seeds each), each run cut to STEPS env steps of which
-# WARMUP random, one test episode at the end, no checkpoints, trained six ways one after another:
-#   one group alone                 the first group (HalfCheetah) by itself
-#   two groups, one process         the first and third (HalfCheetah, Walker2d), each its own thread and stream
+# How a study's batched groups share one GPU. The groups of STUDY (default studies/mujoco.toml: CleanRL's
+# six tasks, cleanrl preset, 10 seeds each), each run cut to STEPS env steps of which WARMUP random, one
+# test episode at the end, no checkpoints, trained six ways one after another:
+#   one group alone                 the first group (mujoco.toml: HalfCheetah) by itself
+#   two groups, one process         the first and last (mujoco.toml: HalfCheetah, Pusher), each its own thread
+#                                   and stream; the rows name them
 #   two groups, two processes       the same two, each in its own process (the card time-slices them)
 #   all groups, one process         ddpg study's way (each group its own thread and stream)
 #   all groups, a process each      the way ddpg study trained them before
-#   tasks mixed, one process        ddpg study --mix-tasks: HalfCheetah and Walker2d as one group of 20
+#   tasks mixed, one process        ddpg study --mix-tasks (mujoco.toml: HalfCheetah and Walker2d as one group
+#                                   of 20, the others as they are)
 # Prints a markdown table: env steps over all runs, wall seconds (setup, captures and run ends
 # included), env steps/s, and each way's rate against the group alone.
 #   bash scripts/groups_bench.sh [DDPG] [STEPS] [WARMUP] [DEVICE] [STUDY]
@@ -58,12 +60,13 @@ apart() {  # each group file in its own process, all at once
   for g in "$@"; do "$DDPG" train --group "$g" > "$work/apart-$(basename "$g").log" 2>&1 & pids+=($!); done
   for p in "${pids[@]}"; do wait "$p"; done
 }
-cheetah=${groups[0]}; walker=${groups[-1]}
+first=${groups[0]}; last=${groups[-1]}
+pair="$(basename "$first" .toml | sed 's/^group[0-9]*_//'), $(basename "$last" .toml | sed 's/^group[0-9]*_//')"
 echo "| way | env steps | wall s | env steps/s | against one group |"
 echo "| --- | --- | --- | --- | --- |"
-fresh; row "one group alone ($(basename "$cheetah" .toml))" "$(timed "$DDPG" train --group "$cheetah")" "$(total_runs "$cheetah")"
-fresh; row "two groups, one process" "$(timed "$DDPG" train --group "$cheetah" --group "$walker")" "$(total_runs "$cheetah" "$walker")"
-fresh; row "two groups, two processes" "$(timed apart "$cheetah" "$walker")" "$(total_runs "$cheetah" "$walker")"
+fresh; row "one group alone ($(basename "$first" .toml))" "$(timed "$DDPG" train --group "$first")" "$(total_runs "$first")"
+fresh; row "two groups ($pair), one process" "$(timed "$DDPG" train --group "$first" --group "$last")" "$(total_runs "$first" "$last")"
+fresh; row "two groups ($pair), two processes" "$(timed apart "$first" "$last")" "$(total_runs "$first" "$last")"
 args=(); for g in "${groups[@]}"; do args+=(--group "$g"); done
 fresh; row "all ${#groups[@]} groups, one process" "$(timed "$DDPG" train "${args[@]}")" "$(total_runs "${groups[@]}")"
 fresh; row "all ${#groups[@]} groups, a process each" "$(timed apart "${groups[@]}")" "$(total_runs "${groups[@]}")"
