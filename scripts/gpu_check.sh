@@ -18,7 +18,9 @@
 # mujoco_study: starts studies/mujoco.toml (STUDY=file to choose another) on CUDA in its own session
 #          (setsid) into build-cuda/studies/NAME and returns: it trains on while the machine is held
 #          (the device keeps such a process until the machine goes back); poll with `collect`. Every group
-#          at once in one process (each its own stream); JOBS=1: one group at a time; MIX=1: --mix-tasks
+#          at once in one process (each its own stream); JOBS=1: one group at a time; MIX=1: --mix-tasks;
+#          TASKS="HalfCheetah-v4 Pusher-v4": the study's grid cut to those envs (its name kept inside, so the
+#          records join the study's; the directory is named for the cut, e.g. mujoco_HalfCheetah_Pusher)
 # batch_norm: the CUDA tests (the graphed and eager update, and an agent against the CPU reference, each with
 #          the paper's batch norm too) and where a paper-preset group step's time goes (HalfCheetah, K = 1, 10)
 # tests_batched: 10-seed groups (report Pendulum, cleanrl Hopper) trained with test_actor = exported and
@@ -138,6 +140,14 @@ if want batch_norm; then
 fi
 
 STUDY="${STUDY:-studies/mujoco.toml}"
+if [ -n "${TASKS:-}" ]; then  # a lease's share of a study: its one `env = [...]` line replaced by TASKS
+  mkdir -p build-cuda/studies
+  cut="build-cuda/studies/$(basename "$STUDY" .toml)$(for t in $TASKS; do printf '_%s' "${t%-v*}"; done).toml"
+  envs=$(for t in $TASKS; do printf '"%s", ' "$t"; done)
+  sed "s/^env = .*/env = [${envs%, }]  # cut by gpu_check.sh TASKS/" "$STUDY" > "$cut"
+  [ "$(grep -c '^env = ' "$cut")" = 1 ] || { echo "gpu_check.sh: TASKS needs $STUDY to have one 'env = [...]' line"; exit 2; }
+  STUDY=$cut
+fi
 STUDY_NAME=$(basename "$STUDY" .toml)
 if want mujoco_study; then
   stamp "start $STUDY in the background"
