@@ -38,7 +38,8 @@ add_executable(ddpg_tests
   cpu_engine_test.cpp
   update_math_test.cpp
   batched_ddpg_test.cpp
-  cuda_test.cpp)
+  cuda_test.cpp
+  group_cores_test.cpp)
 target_link_libraries(ddpg_tests PRIVATE ddpg_core ddpg_study ddpg_dep_toml GTest::gtest_main)
 target_compile_definitions(ddpg_tests PRIVATE DDPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(DDPG_USE_PCH)

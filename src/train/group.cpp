@@ -2,8 +2,11 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <map>
+#include <numeric>
 #include <mutex>
 #include <thread>
 
@@ -31,6 +34,33 @@ std::string shapes_of(const std::string& env) {
   if (it == known.end()) {
     const auto e = make_env(env);
     it = known.emplace(env, fmt::format("{} observations, {} actions", e->observation_size(), e->action_size())).first;
+  }
+  return it->second;
+}
+
+// Seconds one step of `env` takes on this host: a fresh env of its own (the runs' envs and seeds are not
+// touched) stepped with the zero action, inside every task's bounds, for 200 steps and at least 5 ms,
+// starting a new episode where one ends. Each env id probed once per process.
+double env_step_seconds(const std::string& env) {
+  static std::mutex lock;
+  static std::map<std::string, double> known;
+  const std::lock_guard<std::mutex> hold(lock);
+  auto it = known.find(env);
+  if (it == known.end()) {
+    const auto e = make_env(env);
+    std::vector<float> observation(e->observation_size());
+    const std::vector<double> action(e->action_size(), 0.0);
+    e->reset(0, observation.data());
+    const auto start = std::chrono::steady_clock::now();
+    double elapsed = 0.0;
+    int steps = 0;
+    while (steps < 200 || elapsed < 0.005) {
+      const StepResult r = e->step(action.data(), observation.data());
+      if (r.terminated || r.truncated) e->reset(std::nullopt, observation.data());
+      ++steps;
+      elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
+    it = known.emplace(env, elapsed / steps).first;
   }
   return it->second;
 }
@@ -169,6 +199,46 @@ std::vector<TrainResult> train_group(const std::vector<GroupRun>& group, const T
   return results;
 }
 
+std::vector<int> share_cores(int cores, const std::vector<double>& work) {
+  const int n = static_cast<int>(work.size());
+  std::vector<int> shares(work.size(), 1);
+  if (cores <= n) return shares;
+  const double total = std::accumulate(work.begin(), work.end(), 0.0);
+  std::vector<double> quota(work.size());
+  for (std::size_t g = 0; g < work.size(); ++g)
+    quota[g] = (cores - n) * (total > 0.0 ? work[g] / total : 1.0 / n);
+  int left = cores - n;
+  for (std::size_t g = 0; g < work.size(); ++g) {
+    const int whole = static_cast<int>(quota[g]);
+    shares[g] += whole;
+    left -= whole;
+    quota[g] -= whole;
+  }
+  // The cores the whole parts leave, one each to the largest remainders (the earlier group on a tie).
+  std::vector<std::size_t> order(work.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return quota[a] > quota[b]; });
+  for (std::size_t i = 0; left > 0 && i < order.size(); ++i, --left) ++shares[order[i]];
+  return shares;
+}
+
+std::vector<int> host_core_shares(const std::vector<std::vector<GroupRun>>& groups, int cores) {
+  if (cores <= 0) cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  std::vector<double> work;
+  for (const auto& g : groups) {
+    double seconds = 0.0;
+    for (const auto& r : g) {
+      try {
+        if (!resolve_device(r.config.device).is_cpu()) seconds += env_step_seconds(r.config.env);
+      } catch (const std::exception&) {
+        // An unknown env or a missing device: the group's own thread fails with that error, as its own.
+      }
+    }
+    work.push_back(seconds);
+  }
+  return share_cores(cores, work);
+}
+
 std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>& groups,
                                        const std::function<TrainOptions(std::size_t)>& options_of) {
   if (groups.empty()) throw UsageError("no groups to train");
@@ -180,16 +250,14 @@ std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>&
     together.push_back(size);
   }
   check_groups_fit(together);
-  // The host's cores, shared out: each group's per-run work on its own share.
-  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const int share = std::max(1, cores / static_cast<int>(groups.size()));
+  const std::vector<int> shares = host_core_shares(groups);
   std::vector<GroupOutcome> outcomes(groups.size());
   std::vector<std::thread> threads;
   for (std::size_t g = 0; g < groups.size(); ++g)
     threads.emplace_back([&, g] {
       try {
         TrainOptions options = options_of(g);
-        options.host_cores = share;
+        if (options.host_cores == 0) options.host_cores = shares[g];
         const OwnStream stream(resolve_device(groups[g].front().config.device));
         outcomes[g].results = train_group(groups[g], options);
       } catch (const UsageError& e) {
