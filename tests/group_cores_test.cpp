@@ -39,10 +39,9 @@ TEST(GroupCores, MoreGroupsThanCoresGetOneEach) {
   EXPECT_EQ(share_cores(4, {5.0, 1.0, 1.0}), (std::vector<int>{2, 1, 1}));
 }
 
-TEST(GroupCores, CpuGroupsAreNotProbedAndShareEvenly) {
-  // A CPU run works on its own `threads`; its group's share is unused, so its env is not stepped to
-  // weigh it: ten Humanoid runs beside one Pendulum run share evenly on the CPU (probed, Humanoid's
-  // group would take nearly every core).
+TEST(GroupCores, CpuGroupsTakeNoShare) {
+  // A CPU run works on its own `threads`; its group takes no share (0) and its env is not stepped to
+  // weigh it: were it probed, ten Humanoid runs would take nearly every core beside one Pendulum run.
   if (!is_registered_env("Humanoid-v4")) GTEST_SKIP() << "a build without MuJoCo";
   std::vector<std::vector<GroupRun>> groups(2);
   Config c;
@@ -51,9 +50,7 @@ TEST(GroupCores, CpuGroupsAreNotProbedAndShareEvenly) {
   for (int k = 0; k < 10; ++k) groups[0].push_back({c, "unused"});
   c.env = "Pendulum-v1";
   groups[1].push_back({c, "unused"});
-  const std::vector<int> shares = host_core_shares(groups, 16);
-  ASSERT_EQ(shares.size(), 2u);
-  EXPECT_LE(std::abs(shares[0] - shares[1]), 1) << shares[0] << " and " << shares[1];
+  EXPECT_EQ(host_core_shares(groups, 16), (std::vector<int>{0, 0}));
 }
 
 }  // namespace

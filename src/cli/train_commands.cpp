@@ -199,24 +199,17 @@ int run_groups_command(const std::vector<std::vector<GroupRun>>& groups, const s
   std::cout << fmt::format("ddpg train: {} batched groups at once, {} runs, each group on its own host thread{}\n",
                            groups.size(), runs,
                            resolve_device(groups.front().front().config.device).is_cuda() ? " and CUDA stream" : "");
-  // The shares train_groups gives them (the env probes are kept, so it finds the same numbers).
+  // Each CUDA group's share of the host's cores, printed and then passed on: what it says is what is used.
   const std::vector<int> cores = host_core_shares(groups);
-  for (std::size_t g = 0; g < groups.size(); ++g) {
-    bool on_cpu = false;
-    try {
-      on_cpu = resolve_device(groups[g].front().config.device).is_cpu();
-    } catch (const std::invalid_argument&) {
-      // no such device here: the group fails in train_groups and says so
-    }
+  for (std::size_t g = 0; g < groups.size(); ++g)
     std::cout << fmt::format("  [{}] {} runs on {}{}; update: {}\n", names[g], groups[g].size(),
                              groups[g].front().config.device,
-                             on_cpu ? "" : fmt::format(", {} host cores for its envs and tests", cores[g]),
+                             cores[g] > 0 ? fmt::format(", {} host cores for its envs and tests", cores[g]) : "",
                              update_line(groups[g]));
-  }
   std::cout << std::flush;
   const auto t0 = std::chrono::steady_clock::now();
-  const std::vector<GroupOutcome> outcomes =
-      train_groups(groups, [&](std::size_t g) { return group_options(groups[g], "[" + names[g] + "] "); });
+  const std::vector<GroupOutcome> outcomes = train_groups(
+      groups, [&](std::size_t g) { return group_options(groups[g], "[" + names[g] + "] "); }, cores);
   std::vector<std::vector<TrainResult>> results;
   int failed = 0;
   bool usage_only = true;

@@ -224,23 +224,33 @@ std::vector<int> share_cores(int cores, const std::vector<double>& work) {
 
 std::vector<int> host_core_shares(const std::vector<std::vector<GroupRun>>& groups, int cores) {
   if (cores <= 0) cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  std::vector<std::size_t> sharing;  // the groups that take a share: those whose runs are not on the CPU
   std::vector<double> work;
-  for (const auto& g : groups) {
+  for (std::size_t g = 0; g < groups.size(); ++g) {
     double seconds = 0.0;
-    for (const auto& r : g) {
+    bool takes_share = false;
+    for (const auto& r : groups[g]) {
       try {
-        if (!resolve_device(r.config.device).is_cpu()) seconds += env_step_seconds(r.config.env);
+        if (resolve_device(r.config.device).is_cpu()) continue;
+        takes_share = true;
+        seconds += env_step_seconds(r.config.env);
       } catch (const std::exception&) {
         // An unknown env or a missing device: the group's own thread fails with that error, as its own.
       }
     }
+    if (!takes_share) continue;
+    sharing.push_back(g);
     work.push_back(seconds);
   }
-  return share_cores(cores, work);
+  std::vector<int> shares(groups.size(), 0);
+  const std::vector<int> split = share_cores(cores, work);
+  for (std::size_t i = 0; i < sharing.size(); ++i) shares[sharing[i]] = split[i];
+  return shares;
 }
 
 std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>& groups,
-                                       const std::function<TrainOptions(std::size_t)>& options_of) {
+                                       const std::function<TrainOptions(std::size_t)>& options_of,
+                                       std::vector<int> cores) {
   if (groups.empty()) throw UsageError("no groups to train");
   std::vector<GroupSize> together;
   for (const auto& g : groups) {
@@ -250,14 +260,16 @@ std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>&
     together.push_back(size);
   }
   check_groups_fit(together);
-  const std::vector<int> shares = host_core_shares(groups);
+  // The env probes only where the caller has not measured the shares already (`ddpg train` prints them).
+  if (cores.empty()) cores = host_core_shares(groups);
+  if (cores.size() != groups.size()) throw UsageError("train_groups: one core share per group");
   std::vector<GroupOutcome> outcomes(groups.size());
   std::vector<std::thread> threads;
   for (std::size_t g = 0; g < groups.size(); ++g)
     threads.emplace_back([&, g] {
       try {
         TrainOptions options = options_of(g);
-        if (options.host_cores == 0) options.host_cores = shares[g];
+        if (options.host_cores == 0) options.host_cores = cores[g];
         const OwnStream stream(resolve_device(groups[g].front().config.device));
         outcomes[g].results = train_group(groups[g], options);
       } catch (const UsageError& e) {

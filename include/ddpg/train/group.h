@@ -20,8 +20,8 @@ namespace ddpg {
 std::vector<TrainResult> train_group(const std::vector<GroupRun>& runs, const TrainOptions& options);
 // Several batched groups at once in one process (a study's groups on one GPU): each on a host thread
 // of its own, with on CUDA a stream of its own (cuda_graph.h's OwnStream) so that the card runs their
-// kernels side by side, and its share of the host's cores (host_core_shares, unless `options_of(g)`
-// sets host_cores). Each group trains exactly as train_group
+// kernels side by side, and its share of the host's cores: `cores[g]`, host_core_shares's numbers (computed
+// here when `cores` is empty), unless `options_of(g)` sets host_cores. Each group trains exactly as train_group
 // trains it alone. A group's failure is its own: the others train on, and its outcome says why.
 // `options_of(g)` gives group g its options (its observer); the stop signal reaches all of them.
 struct GroupOutcome {
@@ -30,7 +30,8 @@ struct GroupOutcome {
   bool usage_error = false;          // refused as given (a UsageError), not failed while training
 };
 std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>& groups,
-                                       const std::function<TrainOptions(std::size_t group)>& options_of);
+                                       const std::function<TrainOptions(std::size_t group)>& options_of,
+                                       std::vector<int> cores = {});
 // The host's cores for groups that train at once (train_groups): in proportion to each group's env
 // work, `work[g]` seconds an env step summed over its runs, each group at least one core and all
 // together at most `cores` (one each where there are more groups than cores), the whole parts first and
@@ -38,8 +39,8 @@ std::vector<GroupOutcome> train_groups(const std::vector<std::vector<GroupRun>>&
 // five cheap groups, the slowest of them (BENCHMARKS.md, "A whole study per lease").
 std::vector<int> share_cores(int cores, const std::vector<double>& work);
 // share_cores over this host's cores (or `cores`, where > 0), each group's work its runs' env step as
-// measured here (a few hundred steps of a fresh env per task, probed once per process). A CPU group's
-// runs count nothing: there a run works on its own `threads`, not on a share.
+// measured here (a few hundred steps of a fresh env per task, probed once per process). A CPU group gets
+// 0 and is not probed: there a run works on its own `threads`, not on a share.
 std::vector<int> host_core_shares(const std::vector<std::vector<GroupRun>>& groups, int cores = 0);
 // Refuses the batched groups that are to train at once (UsageError, one line naming both sides) when
 // what they need exceeds what this machine has: the memory of BatchedDDPG on each group's device,
