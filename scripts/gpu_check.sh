@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU machine's check (device tool, .deps carried: scripts/stage_deps.sh).
+# The GPU machine's check (device tool, .deps-carry carried: scripts/stage_deps.sh).
 #   bash scripts/gpu_check.sh [build] [test|unit] [bench] [profile] [streams] [mujoco] [study] [study50] [noise50]
 #                             [sweeps] [mujoco_study] [collect] [tests_batched] [batch_norm] [all]   (all: build test bench)
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
@@ -47,6 +47,8 @@ all_phases=" build test bench "  # what `all` (and no argument) runs, as the usa
 want() { [[ "$phases" == *" $1 "* || ("$phases" == *" all "* && "$all_phases" == *" $1 "*) ]]; }
 stamp() { echo "== $* ($(date -u +%H:%M:%S))"; }
 
+# .deps travels packed (the working tree's limit); a warm machine keeps what an earlier call unpacked.
+[ -d .deps ] || tar -xJf .deps-carry/deps.tar.xz || { echo "gpu_check.sh: no .deps: carry .deps-carry (scripts/stage_deps.sh)"; exit 2; }
 mkdir -p .deps/openblas/lib
 [ -e .deps/openblas/lib/libopenblas.so.0 ] || tar -xJf .deps/openblas/openblas-libs.tar.xz -C .deps/openblas/lib
 export LD_LIBRARY_PATH="$PWD/.deps/openblas/lib:$PWD/.deps/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Copies what the build needs from this Debian machine into .deps/ (git-ignored),
-# for building on a machine that has no package manager (the GPU machine:
-# carry .deps with the device tool):
+# for building on a machine that has no package manager, and packs that folder as
+# .deps-carry/deps.tar.xz (about 7 MB, half of .deps) for the GPU machine: carry .deps-carry with the
+# device tool, whose working tree (the repository's records, about 55 MB, included) may be 64 MiB;
+# scripts/gpu_check.sh unpacks it there.
 #   include/          the header-only dependencies (fmt, toml++, CLI11, nlohmann-json)
-#   googletest/       GoogleTest's sources
+#   googletest/       GoogleTest's sources (without its own tests, samples and docs)
 #   openblas/         OpenBLAS for the CPU engine: its headers, a CMake package
 #                     (find_package(OpenBLAS)), and its shared libraries with
 #                     libgfortran as openblas-libs.tar.xz (36 MB unpacked, 4.5 MB so);
@@ -16,6 +18,7 @@ cd "$(dirname "$0")/.."
 rm -rf .deps && mkdir -p .deps/include .deps/openblas/include .deps/openblas/lib/cmake/openblas
 cp -r /usr/include/fmt /usr/include/toml++ /usr/include/CLI /usr/include/nlohmann .deps/include/
 cp -r /usr/src/googletest .deps/googletest
+rm -rf .deps/googletest/*/test .deps/googletest/*/samples .deps/googletest/*/docs
 
 blas_include=/usr/include/x86_64-linux-gnu/openblas-pthread
 blas_lib=$(readlink -f /usr/lib/x86_64-linux-gnu/openblas-pthread/libopenblas.so.0)
@@ -50,4 +53,6 @@ if(NOT TARGET mujoco::mujoco)
     INTERFACE_INCLUDE_DIRECTORIES "${_mujoco_root}/include")
 endif()
 EOF
-du -sh .deps
+mkdir -p .deps-carry
+tar -cJf .deps-carry/deps.tar.xz .deps
+du -sh .deps .deps-carry/deps.tar.xz
