@@ -22,8 +22,11 @@ set(DDPG_DEPS_DIR "${PROJECT_SOURCE_DIR}/.deps" CACHE PATH
 list(APPEND CMAKE_MODULE_PATH "${PROJECT_SOURCE_DIR}/cmake")
 include(Dependencies)
 include(GNUInstallDirs)
-# Installed programs find the installed libraries next door.
+# Installed programs find the installed libraries next door, and the libraries they link from outside the
+# system's directories where they were linked: a PyTorch wheel's LibTorch (the GPU machine's) is in its
+# site-packages, and without this the installed libddpg did not find libc10_cuda.so there (2026-12-25).
 set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+set(CMAKE_INSTALL_RPATH_USE_LINK_PATH ON)
 
 if(DDPG_SANITIZE)
   add_compile_options(-fsanitize=${DDPG_SANITIZE} -fno-omit-frame-pointer)

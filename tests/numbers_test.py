@@ -32,6 +32,12 @@ def planted(name, text, replacements):
 class CheckNumbers(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
+        # The document's script tables are made again with numpy and scipy; an interpreter without them
+        # (the GPU machine's PyTorch venv, 2026-12-25) cannot check them, and says so rather than fail.
+        missing = [m for m in ("numpy", "scipy")
+                   if subprocess.run([sys.executable, "-c", f"import {m}"], capture_output=True).returncode]
+        if missing:
+            raise unittest.SkipTest(f"{sys.executable} has no {' or '.join(missing)}: the script tables cannot be made")
         # One scratch directory: the studies are restored and reported once, then reused by each check.
         cls.work = harness.tmp("work")
         with open(os.path.join(harness.ARGS.source, "REPRODUCTION.md")) as f:
