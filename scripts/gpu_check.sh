@@ -77,7 +77,9 @@ fi
 
 if want test; then
   stamp test
-  (cd build-cuda && ctest --output-on-failure -j 12 2>&1 | tail -30)
+  # The whole log to $OUT as it runs (a phase cut by a call's limit still brings it back), its summary here.
+  (cd build-cuda && ctest --output-on-failure -j 12 > "$OUT/ctest.log" 2>&1)
+  grep -E "tests passed|\*\*\*(Failed|Timeout)|Not Run|Skipped" "$OUT/ctest.log"
   build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:CpuEngine.RunsOnThisBuild*' 2>&1 | grep -E "OK|FAILED|agree|differ|SKIPPED"
 fi
 

@@ -63,6 +63,10 @@ foreach(script cli_test env_parity_test train_test policy_python_test resume_tes
 endforeach()
 set_tests_properties(train_test policy_python_test resume_test study_test disk_full_test group_test slurm_test
                      PROPERTIES TIMEOUT 600)
+# The end-to-end tests take minutes each: started first, they no longer set the suite's wall at the end of a
+# parallel run (on the H100 host, ctest -j 12 started study_test at about 215 s of 455).
+set_tests_properties(cli_test study_test group_test resume_test train_test env_parity_test disk_full_test
+                     numbers_test PROPERTIES COST 1000)
 # REPRODUCTION.md's numbers against their records (scripts/check_numbers.py): every study restored and reported.
 set_tests_properties(numbers_test PROPERTIES TIMEOUT 900)
 if(DDPG_HAVE_RENDER)
