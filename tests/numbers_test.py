@@ -1,6 +1,8 @@
 """scripts/check_numbers.py: passes on the tree; fails on a wrong number, a wrong claim, a stale table and a
 stale script table planted in copies (the three wrong numbers that issue 39 found among them)."""
+import glob
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -8,12 +10,33 @@ import unittest
 
 import harness
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+import check_numbers  # noqa: E402  (made_command: how a script table names the command that made it)
+
 
 def check(*args, work):
     r = subprocess.run([sys.executable, os.path.join(harness.ARGS.source, "scripts", "check_numbers.py"),
                         "--ddpg", harness.ARGS.ddpg, "--work", work, *args],
                        capture_output=True, text=True, timeout=900)
     return r.returncode, r.stdout.splitlines(), r.stderr
+
+
+def table_interpreters():
+    """The interpreters that the committed script tables' commands start with."""
+    found = set()
+    for path in glob.glob(os.path.join(harness.ARGS.source, "docs", "study", "*", "*.md")):
+        with open(path) as f:
+            command = check_numbers.made_command(f.read())
+        if command:
+            found.add(shlex.split(command)[0])
+    return sorted(found)
+
+
+def imports(python, module):
+    try:
+        return subprocess.run([python, "-c", f"import {module}"], capture_output=True).returncode == 0
+    except FileNotFoundError:
+        return False
 
 
 def planted(name, text, replacements):
@@ -32,12 +55,12 @@ def planted(name, text, replacements):
 class CheckNumbers(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        # The document's script tables are made again with numpy and scipy; an interpreter without them
-        # (the GPU machine's PyTorch venv, 2026-12-25) cannot check them, and says so rather than fail.
-        missing = [m for m in ("numpy", "scipy")
-                   if subprocess.run([sys.executable, "-c", f"import {m}"], capture_output=True).returncode]
+        # The script tables are made again by the interpreter their own commands name (/usr/bin/python3), with
+        # numpy and scipy; where it lacks them (the GPU machine, 2026-12-25) nothing can be checked: say so.
+        missing = [f"{python} has no {module}" for python in table_interpreters() for module in ("numpy", "scipy")
+                   if not imports(python, module)]
         if missing:
-            raise unittest.SkipTest(f"{sys.executable} has no {' or '.join(missing)}: the script tables cannot be made")
+            raise unittest.SkipTest("; ".join(missing) + ": the script tables cannot be made")
         # One scratch directory: the studies are restored and reported once, then reused by each check.
         cls.work = harness.tmp("work")
         with open(os.path.join(harness.ARGS.source, "REPRODUCTION.md")) as f:
