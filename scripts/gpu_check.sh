@@ -5,6 +5,10 @@
 # build:   unpack the staged OpenBLAS, configure against the machine's PyTorch LibTorch, build
 # test:    the whole suite with CUDA visible (tests/cuda_test.cpp runs there, the CPU engine too)
 # unit:    only the unit tests (ddpg_tests, the CUDA ones among them): for a short lease
+# test_bg: the whole suite in the background (nice 19, TEST_JOBS jobs, default 6) beside a study, so that one
+#          hold does both; `wait` and `collect` bring its log back as $OUT/ctest.log and print its summary
+# paper_bench: where a paper-preset group step's time goes with the study's tests (10 episodes every 5,000
+#          steps), 10 runs of PAPER_ENV (default HalfCheetah-v4), batch norm on and off: what a study would take
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # profile: issue 37's targets: the CUDA bench's update rows (each graph's kernel count; cleanrl's update
@@ -81,6 +85,29 @@ if want test; then
   (cd build-cuda && ctest --output-on-failure -j 12 > "$OUT/ctest.log" 2>&1)
   grep -E "tests passed|\*\*\*(Failed|Timeout)|Not Run|Skipped" "$OUT/ctest.log"
   build-cuda/tests/ddpg_tests --gtest_filter='Cuda*:CpuEngine.RunsOnThisBuild*' 2>&1 | grep -E "OK|FAILED|agree|differ|SKIPPED"
+fi
+
+bg_tests_running() { [ -f build-cuda/ctest_bg.pid ] && kill -0 "$(cat build-cuda/ctest_bg.pid)" 2> /dev/null; }
+bg_tests_report() {  # the background suite's log to $OUT, and where it stands
+  [ -f build-cuda/ctest_bg.log ] || return 0
+  cp build-cuda/ctest_bg.log "$OUT/ctest.log"
+  if bg_tests_running; then echo "the suite is still running: $(grep -c ' Test  *#' build-cuda/ctest_bg.log) tests ended so far"
+  else grep -E "tests passed|\*\*\*(Failed|Timeout)|Not Run|Skipped|Total Test time" build-cuda/ctest_bg.log ||
+    echo "the suite ended without a summary (killed?): $(grep -c ' Test  *#' build-cuda/ctest_bg.log) tests ended"; fi
+}
+if want test_bg; then
+  stamp "test_bg: the whole suite in the background, ${TEST_JOBS:-6} jobs, nice 19"
+  (cd build-cuda || exit 2
+   setsid nohup nice -n 19 ctest --output-on-failure -j "${TEST_JOBS:-6}" > ctest_bg.log 2>&1 < /dev/null &
+   echo $! > ctest_bg.pid)
+fi
+
+if want paper_bench; then
+  stamp "paper_bench: 10 paper-preset runs of ${PAPER_ENV:-HalfCheetah-v4}, tested as the study tests, batch norm on and off"
+  for bn in true false; do
+    $DDPG bench --device cuda --group 10 --preset paper --env "${PAPER_ENV:-HalfCheetah-v4}" --steps 6000 --set batch_norm=$bn \
+      --set test_every=0 --set test_every_steps=5000 --set test_episodes=10 | tee "$OUT/paper_bench_bn_$bn.md"
+  done
 fi
 
 if want unit; then
@@ -190,12 +217,14 @@ PY
 fi
 
 if want wait; then
-  stamp "wait for $STUDY_NAME, at most ${WAIT_SECONDS:-540} s"
+  stamp "wait for $STUDY_NAME (and a background suite), at most ${WAIT_SECONDS:-540} s"
   end=$((SECONDS + ${WAIT_SECONDS:-540}))
-  while [ $SECONDS -lt $end ] && pgrep -f "ddpg study --config $STUDY" > /dev/null; do sleep 5; done
+  # while the study trains or the background suite runs (test_bg): both are what a later collect brings back
+  while [ $SECONDS -lt $end ] && { pgrep -f "ddpg study --config $STUDY" > /dev/null || bg_tests_running; }; do sleep 5; done
   pgrep -f "ddpg study --config $STUDY" > /dev/null && echo "still training" || echo "the study's process has ended"
   $DDPG study status "build-cuda/studies/$STUDY_NAME" | tail -8
   tail -c 1500 "build-cuda/studies/$STUDY_NAME.log"
+  bg_tests_report
 fi
 
 if want collect; then
@@ -209,6 +238,7 @@ if want collect; then
      \( -name "*.csv" -o -name "*.json" -o -name "*.toml" -o -name "*.log" -o -name "actor.pt" -o -name "*.md" \) -print |
      tar -cJf "$OUT/${STUDY_NAME}_records.tar.xz" -T -)
   ls -la "$OUT/${STUDY_NAME}_records.tar.xz"
+  bg_tests_report
 fi
 
 study() {  # name, study file
