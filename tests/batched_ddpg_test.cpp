@@ -154,6 +154,42 @@ TEST(BatchedDDPG, AgentsNeverMix) {
   }
 }
 
+// A batched test's episodes side by side: act_rows on [K, rows, obs] gives each row the action act()
+// gives it alone, every agent its own actor (batch norm with its running statistics, which the updates
+// have moved away from their start), up to the rounding of a product over more rows.
+TEST(BatchedDDPG, ActingOnRowsIsActingOnEachRowAlone) {
+  for (const bool bn : {false, true}) {
+    SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
+    const int obs = 3, act = 1, rows = 4;
+    const std::vector<Config> three = {test::reference_config(1, bn), test::reference_config(2, bn),
+                                       test::reference_config(3, bn)};
+    auto group_ptr = test::batched(three, obs, act, torch::kCPU);
+    BatchedDDPG& group = *group_ptr;
+    const auto data = batches(3 * 4, three[0].batch_size, obs, act, 5);
+    for (int u = 0; u < 4; ++u) {
+      for (int k = 0; k < 3; ++k) put_rows(data[static_cast<std::size_t>(3 * u + k)], group.minibatch(k));
+      group.update({true, true, true});
+    }
+    std::vector<float> many(3 * rows * obs), many_mu(3 * rows * act);
+    for (std::size_t i = 0; i < many.size(); ++i) many[i] = std::sin(0.7f * static_cast<float>(i));
+    group.act_rows(many.data(), many_mu.data(), rows);
+    std::vector<float> one(3 * obs), one_mu(3 * act);
+    for (int r = 0; r < rows; ++r) {
+      for (int k = 0; k < 3; ++k) std::copy_n(many.data() + (k * rows + r) * obs, obs, one.data() + k * obs);
+      group.act(one.data(), one_mu.data());
+      for (int k = 0; k < 3; ++k)
+        EXPECT_NEAR(many_mu[static_cast<std::size_t>(k * rows + r)], one_mu[static_cast<std::size_t>(k)], 1e-6)
+            << "agent " << k << " row " << r;
+    }
+    // Each agent's rows are its own: the three actors differ (their seeds), so a row through another
+    // agent's actor would not be near its own.
+    EXPECT_GT(std::abs(many_mu[0] - many_mu[static_cast<std::size_t>(rows)]) +
+                  std::abs(many_mu[static_cast<std::size_t>(rows)] - many_mu[static_cast<std::size_t>(2 * rows)]),
+              1e-4);
+    EXPECT_NE(group.graph_status().find("acting on 4 rows"), std::string::npos) << group.graph_status();
+  }
+}
+
 // A sweep trains as one group: agents that differ in actor_lr, critic_lr and tau
 // (each agent's own, as [K] tensors) train each exactly as they do alone, and
 // the values really reach the update (same seed, same data, another value: other networks).

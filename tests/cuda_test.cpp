@@ -297,6 +297,39 @@ TEST(Cuda, GroupsAtOnceTrainAsEachAlone) {
   }
 }
 
+// A batched test's acting on CUDA: act_rows replays a graph of its own ([K, rows, obs], captured after
+// its warm-up calls) and gives each row what the same agents give it one row at a time on the CPU.
+TEST(Cuda, ActingOnRowsReplaysItsOwnGraphAndActsAsEachRowAlone) {
+  REQUIRE_CUDA();
+  for (const bool bn : {false, true}) {
+    SCOPED_TRACE(bn ? "batch norm" : "no batch norm");
+    const std::vector<Config> cpu_configs = {test::reference_config(1, bn), test::reference_config(2, bn)};
+    std::vector<Config> configs = cpu_configs;
+    for (auto& c : configs) c.device = "cuda";
+    std::vector<std::string> warnings;
+    GraphOptions g;
+    g.warn = [&](const std::string& m) { warnings.push_back(m); };
+    auto gpu_ptr = test::batched(configs, 3, 1, torch::kCUDA, g), cpu_ptr = test::batched(cpu_configs, 3, 1, torch::kCPU);
+    BatchedDDPG &gpu = *gpu_ptr, &cpu = *cpu_ptr;
+    const int rows = 5;
+    std::vector<float> many(2 * rows * 3), many_mu(2 * rows), one(2 * 3), one_mu(2);
+    for (int call = 0; call < 6; ++call) {  // past the warm-up: the later calls replay the capture
+      for (std::size_t i = 0; i < many.size(); ++i) many[i] = std::sin(0.3f * static_cast<float>(i + 7 * call));
+      gpu.act_rows(many.data(), many_mu.data(), rows);
+      for (int r = 0; r < rows; ++r) {
+        for (int k = 0; k < 2; ++k) std::copy_n(many.data() + (k * rows + r) * 3, 3, one.data() + k * 3);
+        cpu.act(one.data(), one_mu.data());
+        for (int k = 0; k < 2; ++k)
+          EXPECT_NEAR(many_mu[static_cast<std::size_t>(k * rows + r)], one_mu[static_cast<std::size_t>(k)], 1e-5)
+              << "call " << call << " agent " << k << " row " << r;
+      }
+    }
+    EXPECT_TRUE(warnings.empty()) << warnings.front();
+    EXPECT_NE(gpu.graph_status().find("acting on 5 rows CUDA graphs: captured, checked, replayed"), std::string::npos)
+        << gpu.graph_status();
+  }
+}
+
 // DDPG's reference update (engine = "reference") still runs on CUDA, eagerly: from the same start
 // and minibatch it changes the networks as the CPU reference does, up to float rounding.
 TEST(Cuda, TheReferenceUpdateRunsEagerlyOnCuda) {

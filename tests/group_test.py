@@ -6,6 +6,7 @@ import filecmp
 import shutil
 import os
 import random
+import re
 import signal
 import subprocess
 import time
@@ -27,6 +28,21 @@ def csv_rows(path):
         return list(csv.DictReader(f))
 
 
+def libtorch_major():
+    """The major version of the LibTorch this ddpg runs on (`ddpg --version`'s first line names it)."""
+    return int(re.search(r"LibTorch (\d+)\.", harness.ddpg("--version", check=True).stdout).group(1))
+
+
+def same_tests(test, a, b, rel):
+    """Two eval.csv with the same test episodes (which, how long, how they ended), returns within rel."""
+    got, want = csv_rows(a), csv_rows(b)
+    test.assertEqual(len(got), len(want))
+    keys = ("after_episode", "test_episode", "length", "terminated")
+    for g, w in zip(got, want):
+        test.assertEqual([g[c] for c in keys], [w[c] for c in keys])
+        test.assertAlmostEqual(float(g["return"]), float(w["return"]), delta=rel * abs(float(w["return"])))
+
+
 def same_run(test, a, b):
     test.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")), rows_without_wall(os.path.join(b, "episodes.csv")))
     for name in ["eval.csv", "agent.pt", "actor.pt"]:
@@ -40,8 +56,10 @@ def same_run_but_config(test, a, b):
     for name in ["eval.csv", "agent.pt"]:
         test.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), f"{name}: {a} vs {b}")
     with zipfile.ZipFile(os.path.join(a, "actor.pt")) as za, zipfile.ZipFile(os.path.join(b, "actor.pt")) as zb:
-        names = [n for n in za.namelist() if not n.endswith("metadata.json")]
-        test.assertEqual(names, [n for n in zb.namelist() if not n.endswith("metadata.json")])
+        # LibTorch 2.x also writes .data/serialization_id: no weight, it differed where only the metadata did
+        derived = ("metadata.json", "serialization_id")
+        names = [n for n in za.namelist() if not n.endswith(derived)]
+        test.assertEqual(names, [n for n in zb.namelist() if not n.endswith(derived)])
         for n in names:
             test.assertEqual(za.read(n), zb.read(n), n)
 
@@ -106,8 +124,14 @@ class Group(unittest.TestCase):
             a, b = os.path.join(group, f"seed{seed}"), os.path.join(workers, f"seed{seed}")
             self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
                              rows_without_wall(os.path.join(b, "episodes.csv")))
-            for name in ["eval.csv", "agent.pt"]:
-                self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
+            # With LibTorch 1.13 (Debian's, OpenBLAS) the runs' bits do not depend on the intra-op threads (3
+            # here). With 2.11 on the GPU host (2026-12-25) this 256-256 group's agent.pt and eval.csv did
+            # (its episodes.csv rows, above, did not): there the same test episodes, up to rounding.
+            if libtorch_major() < 2:
+                for name in ["eval.csv", "agent.pt"]:
+                    self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
+            else:
+                same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"), 1e-3)
 
     def test_tasks_of_one_shape_share_a_group(self):
         # HalfCheetah-v4 and Walker2d-v4 (17 observations, 6 actions) in one group: each run steps its own
@@ -241,6 +265,36 @@ class Group(unittest.TestCase):
         self.assertEqual(r.returncode, 2, r.stderr)
         self.assertIn("test_actor", r.stderr)
         self.assertIn("must be auto, exported or batched", r.stderr)
+
+    def test_batched_tests_play_a_runs_episodes_side_by_side_in_order(self):
+        # test_actor = batched plays up to 16 of a run's test episodes at once, each on a test env of its
+        # own. Hopper's episodes end when it falls, each at its own step, and 20 episodes are more than the
+        # 16 lanes: lanes end out of order and are reused, yet eval.csv lists the episodes in their order,
+        # each the episode the exported policy plays from the same seed: lengths equal, returns to 1e-6 on
+        # LibTorch 1.13; on 2.11 (2026-12-25, GPU host) a return differed by 2e-5 relative (a Hopper
+        # episode's contacts amplify the two implementations' rounding), so 1e-3 there.
+        if "Hopper-v4" not in harness.ddpg("env", "list", check=True).stdout:
+            self.skipTest("this ddpg was built without MuJoCo")
+        run = ["--env", "Hopper-v4", "--preset", "cleanrl", "--set", "total_timesteps=600", "--set",
+               "warmup_steps=300", "--set", "test_every=0", "--set", "test_every_steps=300", "--set",
+               "test_episodes=20", "--set", "checkpoint_every=0"]
+        outs = {}
+        for actor in ["batched", "exported"]:
+            outs[actor] = harness.tmp(f"hopper-tests-{actor}")
+            harness.ddpg("train", "--seeds", "1-2", *run, "--set", f'test_actor="{actor}"', "--out", outs[actor],
+                         check=True)
+        for seed in (1, 2):
+            a, b = os.path.join(outs["batched"], f"seed{seed}"), os.path.join(outs["exported"], f"seed{seed}")
+            self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                             rows_without_wall(os.path.join(b, "episodes.csv")))
+            got, want = csv_rows(os.path.join(a, "eval.csv")), csv_rows(os.path.join(b, "eval.csv"))
+            self.assertGreaterEqual(len(want), 2 * 20)  # the test at 300 steps and the final one, at least
+            self.assertEqual([(g["after_episode"], g["test_episode"]) for g in got],
+                             [(w["after_episode"], w["test_episode"]) for w in want])
+            self.assertEqual([g["test_episode"] for g in got[:20]], [str(i) for i in range(20)])
+            self.assertGreater(len({w["length"] for w in want}), 3, "the episodes should end at different steps")
+            same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"),
+                       1e-6 if libtorch_major() < 2 else 1e-3)
 
     def test_a_mixed_group_trains_each_run_as_it_trains_alone(self):
         # A sweep as one group: runs that differ in actor_lr, critic_lr and tau share a group (BatchedDDPG

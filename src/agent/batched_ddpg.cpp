@@ -120,10 +120,6 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   updating_host_ = torch::zeros({k_}, host.dtype(torch::kBool));
   actor_updating_ = torch::zeros({k_}, f.dtype(torch::kBool));
   actor_updating_host_ = torch::zeros({k_}, host.dtype(torch::kBool));
-  obs_in_ = torch::zeros({k_, 1, obs_}, f);
-  obs_host_ = torch::zeros({k_, 1, obs_}, host);
-  actions_out_ = torch::zeros({k_, 1, act_}, f);
-  actions_host_ = torch::zeros({k_, 1, act_}, host);
   sum_critic_loss_ = torch::zeros({k_}, f);
   sum_actor_loss_ = torch::zeros({k_}, f);
   sum_q_ = torch::zeros({k_}, f);
@@ -134,7 +130,6 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   cpu.device = "cpu";
   scratch_ = blank_state(cpu, obs_, act_, torch::kCPU);
   inputs_copied_ = std::make_unique<CopyFence>(device_);
-  observations_copied_ = std::make_unique<CopyFence>(device_);
   make_calls(std::move(graphs), c.cuda_graphs);
 }
 
@@ -167,9 +162,32 @@ void BatchedDDPG::make_calls(GraphOptions graphs, bool cuda_graphs) {
   // update changes nothing (its Adam step is masked off, its tau is 0), so it is left out.
   critic_call_ = std::make_unique<GraphedCall>([this] { update_on_device(false); }, update_state, graphs.api(),
                                                [warn](const std::string& m) { warn("the critic's update: " + m); });
-  act_call_ = std::make_unique<GraphedCall>([this] { act_on_device(); },
-                                            [this] { return std::vector<torch::Tensor>{actions_out_}; }, graphs.api(),
-                                            [warn](const std::string& m) { warn("acting: " + m); });
+  graphs_ = std::move(graphs);
+  acting(1);  // the training steps' acting, made with the update (its capture's warnings among theirs)
+}
+
+BatchedDDPG::Acting& BatchedDDPG::acting(std::int64_t rows) {
+  auto& a = acting_[rows];
+  if (a) return *a;
+  a = std::make_unique<Acting>();
+  const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
+  const auto host = torch::TensorOptions().dtype(torch::kFloat32).pinned_memory(device_.is_cuda());
+  a->obs_in = torch::zeros({k_, rows, obs_}, f);
+  a->obs_host = torch::zeros({k_, rows, obs_}, host);
+  a->actions_out = torch::zeros({k_, rows, act_}, f);
+  a->actions_host = torch::zeros({k_, rows, act_}, host);
+  a->observations_copied = std::make_unique<CopyFence>(device_);
+  Acting* self = a.get();
+  const auto warn = graphs_.warn;
+  const std::string what = rows == 1 ? "acting: " : "acting on " + std::to_string(rows) + " rows: ";
+  a->call = std::make_unique<GraphedCall>(
+      [this, self] {
+        torch::NoGradGuard no_grad;
+        self->actions_out.copy_(forward(actor_, self->obs_in));
+      },
+      [self] { return std::vector<torch::Tensor>{self->actions_out}; }, graphs_.api(),
+      [warn, what](const std::string& m) { warn(what + m); });
+  return *a;
 }
 
 BatchedDDPG::~BatchedDDPG() = default;
@@ -227,7 +245,10 @@ bool BatchedDDPG::update_captured() const { return update_call_->captured(); }
 std::string BatchedDDPG::graph_status() const {
   std::string s = "update " + update_call_->status();
   if (critic_calls_ > 0) s += "; critic-only update " + critic_call_->status();
-  return s + "; acting " + act_call_->status();
+  s += "; acting " + acting_.at(1)->call->status();
+  for (const auto& [rows, a] : acting_)
+    if (rows > 1) s += "; acting on " + std::to_string(rows) + " rows " + a->call->status();
+  return s;
 }
 
 BatchedDDPG::Net BatchedDDPG::make_net(const NetworkImpl& module, bool trained) const {
@@ -356,19 +377,15 @@ torch::Tensor BatchedDDPG::target_track(const Net& net, const torch::Tensor& upd
   return net.batch_statistics ? updating : torch::Tensor();
 }
 
-void BatchedDDPG::act(const float* observations, float* actions) {
-  observations_copied_->wait();
-  std::copy_n(observations, k_ * obs_, obs_host_.data_ptr<float>());
-  obs_in_.copy_(obs_host_, /*non_blocking=*/true);
-  observations_copied_->record();
-  (*act_call_)();
-  actions_host_.copy_(actions_out_);  // waits for the device
-  std::copy_n(actions_host_.data_ptr<float>(), k_ * act_, actions);
-}
-
-void BatchedDDPG::act_on_device() {
-  torch::NoGradGuard no_grad;
-  actions_out_.copy_(forward(actor_, obs_in_));
+void BatchedDDPG::act_rows(const float* observations, float* actions, std::int64_t rows) {
+  Acting& a = acting(rows);
+  a.observations_copied->wait();
+  std::copy_n(observations, k_ * rows * obs_, a.obs_host.data_ptr<float>());
+  a.obs_in.copy_(a.obs_host, /*non_blocking=*/true);
+  a.observations_copied->record();
+  (*a.call)();
+  a.actions_host.copy_(a.actions_out);  // waits for the device
+  std::copy_n(a.actions_host.data_ptr<float>(), k_ * rows * act_, actions);
 }
 
 float* BatchedDDPG::minibatch(std::int64_t k) {

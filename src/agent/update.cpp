@@ -29,6 +29,12 @@ class EachAlone final : public Update {
     for (std::size_t k = 0; k < paths_.size(); ++k)
       paths_[k]->act(observations + static_cast<std::int64_t>(k) * obs_, actions + static_cast<std::int64_t>(k) * act_);
   }
+  void act_rows(const float* observations, float* actions, std::int64_t rows) override {
+    for (std::size_t k = 0; k < paths_.size(); ++k) {
+      const auto at = static_cast<std::int64_t>(k) * rows;
+      paths_[k]->act_rows(observations + at * obs_, actions + at * act_, rows);
+    }
+  }
   float* minibatch(std::int64_t k) override { return of(k).minibatch(0); }
   void update(const std::vector<bool>& updating, const std::vector<bool>& actor) override {
     for (std::size_t k = 0; k < paths_.size(); ++k)
@@ -55,6 +61,9 @@ class Owning final : public Update {
   explicit Owning(std::unique_ptr<AgentState> state) : state_(std::move(state)), path_(*state_) {}
   std::int64_t size() const override { return 1; }
   void act(const float* observations, float* actions) override { path_.act(observations, actions); }
+  void act_rows(const float* observations, float* actions, std::int64_t rows) override {
+    path_.act_rows(observations, actions, rows);
+  }
   float* minibatch(std::int64_t k) override { return path_.minibatch(k); }
   void update(const std::vector<bool>& updating, const std::vector<bool>& actor) override {
     path_.update(updating, actor);

@@ -73,6 +73,18 @@ void Agents::act(const std::vector<int>& who, const std::vector<const float*>& s
   for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_rows_.data() + slot(who[i]) * act_, act_, mu[i]);
 }
 
+void Agents::act(const std::vector<int>& who, const std::vector<int>& lane, int lanes,
+                 const std::vector<const float*>& s, const std::vector<float*>& mu) {
+  const std::int64_t rows = lanes;
+  // Lanes no run plays now keep whatever they held: their rows are computed and not read.
+  obs_lanes_.resize(static_cast<std::size_t>(update_->size() * rows * obs_), 0.0f);
+  mu_lanes_.resize(static_cast<std::size_t>(update_->size() * rows * act_), 0.0f);
+  const auto row = [&](std::size_t i) { return slot(who[i]) * rows + lane[i]; };
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(s[i], obs_, obs_lanes_.data() + row(i) * obs_);
+  update_->act_rows(obs_lanes_.data(), mu_lanes_.data(), rows);
+  for (std::size_t i = 0; i < who.size(); ++i) std::copy_n(mu_lanes_.data() + row(i) * act_, act_, mu[i]);
+}
+
 void Agents::update(const std::vector<int>& who, const std::vector<Rng*>& sampling, const std::vector<bool>& actor,
                     WorkerPool& pool) {
   std::fill(updating_.begin(), updating_.end(), false);

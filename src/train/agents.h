@@ -23,6 +23,10 @@ class Agents {
          const TrainObserver& observer);
   // mu(s_k) into mu[k] for the runs k in `who`.
   void act(const std::vector<int>& who, const std::vector<const float*>& s, const std::vector<float*>& mu);
+  // The same with up to `lanes` observations a run (a batched test's episodes side by side): row i is
+  // run who[i]'s observation s[i] in its lane lane[i] < lanes, and mu[i] gets its action.
+  void act(const std::vector<int>& who, const std::vector<int>& lane, int lanes, const std::vector<const float*>& s,
+           const std::vector<float*>& mu);
   ReplayBuffer& replay(int k) { return *replays_[static_cast<std::size_t>(k)]; }
   // One update of each agent k in `who`, on a minibatch its sampling generator draws from its replay
   // memory (the draws side by side on the pool's workers); its actor and targets too where `actor`
@@ -59,7 +63,7 @@ class Agents {
   int batch_size_;
   std::vector<std::unique_ptr<ReplayBuffer>> replays_;
   std::unique_ptr<AgentState> loading_;  // a checkpoint's agent, on its way in
-  std::vector<float> obs_rows_, mu_rows_;
+  std::vector<float> obs_rows_, mu_rows_, obs_lanes_, mu_lanes_;
   std::vector<bool> updating_, actor_updating_;
   std::vector<float*> rows_;   // each updating run's minibatch memory
   std::vector<Rng*> draws_;    // and its sampling generator, by run

@@ -1,36 +1,56 @@
 #include "batched_tests.h"
 
+#include <algorithm>
 #include <memory>
 
 #include <torch/types.h>
 
 namespace ddpg {
-
 bool tests_act_batched(const Config& config, const std::string& device) {
   return config.test_actor == "batched" || (config.test_actor == "auto" && torch::Device(device).is_cuda());
 }
 
 void run_tests_together(const std::vector<Run*>& due, Agents& agents, const TrainObserver& observer, WorkerPool& pool) {
   std::vector<std::unique_ptr<Run::Test>> tests(due.size());  // by position in `due`
-  std::vector<int> testing, who;
-  std::vector<const float*> s;
-  std::vector<float*> mu;
+  std::vector<int> testing;
+  int lanes = 1;
   for (std::size_t i = 0; i < due.size(); ++i) {
-    tests[i] = std::make_unique<Run::Test>(*due[i], observer);
+    tests[i] = std::make_unique<Run::Test>(*due[i], observer, due[i]->config().test_episodes_at_once);
+    lanes = std::max(lanes, tests[i]->lanes());
     if (!tests[i]->done()) testing.push_back(static_cast<int>(i));
   }
+  struct Row {
+    int test, lane;
+  };
+  std::vector<Row> rows;
+  std::vector<int> who, lane, each;
+  std::vector<const float*> s;
+  std::vector<float*> mu;
   while (!testing.empty()) {
-    who.clear(), s.clear(), mu.clear();
+    rows.clear(), who.clear(), lane.clear(), s.clear(), mu.clear();
     for (int i : testing) {
-      who.push_back(due[static_cast<std::size_t>(i)]->index());
-      s.push_back(tests[static_cast<std::size_t>(i)]->observation());
-      mu.push_back(tests[static_cast<std::size_t>(i)]->mu());
+      Run::Test& t = *tests[static_cast<std::size_t>(i)];
+      for (int l = 0; l < t.lanes(); ++l) {
+        if (!t.playing(l)) continue;
+        rows.push_back({i, l});
+        who.push_back(due[static_cast<std::size_t>(i)]->index());
+        lane.push_back(l);
+        s.push_back(t.observation(l));
+        mu.push_back(t.mu(l));
+      }
     }
-    agents.act(who, s, mu);
-    pool.for_each(testing, [&](int i) { tests[static_cast<std::size_t>(i)]->step_with_mu(); });
+    agents.act(who, lane, lanes, s, mu);
+    each.resize(rows.size());
+    for (std::size_t r = 0; r < rows.size(); ++r) each[r] = static_cast<int>(r);
+    pool.for_each(each, [&](int r) {
+      const Row& row = rows[static_cast<std::size_t>(r)];
+      tests[static_cast<std::size_t>(row.test)]->step_with_mu(row.lane);
+    });
     std::vector<int> still;
-    for (int i : testing)
+    for (int i : testing) {
+      tests[static_cast<std::size_t>(i)]->settle();
       if (!tests[static_cast<std::size_t>(i)]->done()) still.push_back(i);
+    }
     testing.swap(still);
   }
 }

@@ -1,9 +1,10 @@
 #pragma once
 // test_actor = batched: the due noise-free tests of a group's runs, acting through the group's actor
-// together (one act for every run still testing, on CUDA one replay of the acting graph) instead of one
-// exported TorchScript policy per run. The runs' tests go step by step side by side: each step, one act
-// for all of them, then each run's test env steps on the group's workers (the same pool as its training
-// envs), each test touching only its own run.
+// together (one act for every episode still playing, on CUDA one replay of the acting graph) instead of
+// one exported TorchScript policy per run. The runs' tests go step by step side by side, several episodes
+// of each at once (each on a test env of its own): each step, one act for all of them, then every playing
+// episode's env steps on the group's workers (the same pool as its training envs), then each test
+// records its ended episodes in their order.
 #include <vector>
 
 #include "agents.h"

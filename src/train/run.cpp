@@ -1,5 +1,6 @@
 #include "run.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -200,44 +201,68 @@ void Run::run_test(const TrainObserver& observer) {
   test_policy_.reset();
 }
 
-Run::Test::Test(Run& run, const TrainObserver& observer)
-    : run_(run),
-      observer_(observer),
-      episodes_(run.budget_spent() ? run.final_test_episodes() : run.config_.test_episodes),
-      mu_(run.actions_.size()),
-      a_(run.actions_.size()) {
-  run_.p_.final_returns.clear();
-  begin(0);
+Env& Run::test_env(int lane) {
+  if (lane == 0) return *test_env_;
+  while (static_cast<int>(lane_envs_.size()) < lane) lane_envs_.push_back(make_env(config_.env));
+  return *lane_envs_[static_cast<std::size_t>(lane - 1)];
 }
 
-void Run::Test::begin(int i) {
-  i_ = i;
-  episode_.reset();
-  if (i >= episodes_) return;
-  watch_ = {};
-  if (observer_.watch_test_episode) watch_.on_step = observer_.watch_test_episode(run_.index_, run_.ending_->after_episode, i);
-  episode_.emplace(*run_.test_env_, test_episode_seed(run_.config_.seed, i), watch_);
+Run::Test::Test(Run& run, const TrainObserver& observer, int lanes)
+    : run_(run),
+      observer_(observer),
+      episodes_(run.budget_spent() ? run.final_test_episodes() : run.config_.test_episodes) {
+  const auto n = static_cast<std::size_t>(std::max(1, std::min(lanes, episodes_)));
+  watch_.resize(n);
+  episode_.resize(n);
+  index_.assign(n, -1);
+  mu_.assign(n, std::vector<float>(run.actions_.size()));
+  a_.assign(n, std::vector<float>(run.actions_.size()));
+  ended_.resize(static_cast<std::size_t>(std::max(0, episodes_)));
+  run_.p_.final_returns.clear();
+  for (int lane = 0; lane < static_cast<int>(n); ++lane) begin(lane);
+}
+
+void Run::Test::begin(int lane) {
+  const auto l = static_cast<std::size_t>(lane);
+  if (episode_[l]) --playing_;
+  episode_[l].reset();
+  if (begun_ >= episodes_) return;
+  const int i = begun_++;
+  index_[l] = i;
+  watch_[l] = {};
+  if (observer_.watch_test_episode)
+    watch_[l].on_step = observer_.watch_test_episode(run_.index_, run_.ending_->after_episode, i);
+  episode_[l].emplace(run_.test_env(lane), test_episode_seed(run_.config_.seed, i), watch_[l]);
+  ++playing_;
 }
 
 // Through the group's actor: the exported policy's clip and scaling, as ActionMap computes them.
-void Run::Test::step_with_mu() {
-  run_.actions_.exploit(mu_.data(), a_.data());
-  run_.actions_.to_env(a_.data(), episode_->action());
-  step();
+void Run::Test::step_with_mu(int lane) {
+  const auto l = static_cast<std::size_t>(lane);
+  run_.actions_.exploit(mu_[l].data(), a_[l].data());
+  run_.actions_.to_env(a_[l].data(), episode_[l]->action());
+  episode_[l]->step();
 }
 
 void Run::Test::step_exported() {
-  run_.test_policy_->act(episode_->observation(), episode_->action());
-  step();
+  run_.test_policy_->act(episode_[0]->observation(), episode_[0]->action());
+  episode_[0]->step();
+  settle();
 }
 
-void Run::Test::step() {
-  episode_->step();
-  if (!episode_->over()) return;
-  const EpisodeResult& e = episode_->result();
-  run_.files_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, i_, e);
-  run_.p_.final_returns.push_back(e.total_reward);
-  begin(i_ + 1);
+void Run::Test::settle() {
+  for (int lane = 0; lane < lanes(); ++lane) {
+    const auto l = static_cast<std::size_t>(lane);
+    if (!episode_[l] || !episode_[l]->over()) continue;
+    ended_[static_cast<std::size_t>(index_[l])] = episode_[l]->result();
+    begin(lane);
+  }
+  for (; recorded_ < episodes_ && ended_[static_cast<std::size_t>(recorded_)]; ++recorded_) {
+    const EpisodeResult& e = *ended_[static_cast<std::size_t>(recorded_)];
+    run_.files_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, recorded_, e);
+    run_.p_.final_returns.push_back(e.total_reward);
+    ended_[static_cast<std::size_t>(recorded_)].reset();
+  }
 }
 
 // What follows an episode's end and its test, in order: the best policy kept, the checkpoint, the observer.

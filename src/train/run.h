@@ -85,28 +85,39 @@ class Run {
   void export_test_policy(Agents& agents);
   // The due test through the exported policy.
   void run_test(const TrainObserver& observer);
-  // The due test step by step (all its episodes, on the run's test env, each recorded as it ends):
-  // run_test's loop, and the batched tests' (batched_tests.h), which step many runs' tests side by side.
+  // The due test step by step: run_test's loop (one episode at a time, on the run's test env), and the
+  // batched tests' (batched_tests.h), which step many runs' tests side by side, `lanes` episodes of each
+  // at once, each lane on a test env of its own. Every test episode starts from its own seed (the same
+  // starts every time), so it plays the same on any lane; the episodes are recorded in their order.
   class Test {
    public:
-    Test(Run& run, const TrainObserver& observer);
-    bool done() const { return !episode_; }
-    const float* observation() const { return episode_->observation(); }
-    float* mu() { return mu_.data(); }  // mu(s) without noise, in actor units
-    void step_with_mu();                // mu() through the exported policy's clip and scaling
-    void step_exported();               // the exported policy's action
+    Test(Run& run, const TrainObserver& observer, int lanes = 1);
+    bool done() const { return playing_ == 0; }
+    int lanes() const { return static_cast<int>(episode_.size()); }
+    bool playing(int lane) const { return episode_[static_cast<std::size_t>(lane)].has_value(); }
+    const float* observation(int lane) const { return episode_[static_cast<std::size_t>(lane)]->observation(); }
+    float* mu(int lane) { return mu_[static_cast<std::size_t>(lane)].data(); }  // mu(s), noise-free, actor units
+    // One env step of a lane with its mu() through the exported policy's clip and scaling; lanes step
+    // side by side (each touches only its own episode). Then, on one thread, settle().
+    void step_with_mu(int lane);
+    // The lanes whose episodes ended: their results recorded in episode order, the next episodes begun.
+    void settle();
+    void step_exported();  // lane 0's step with the exported policy's action, settled
 
    private:
-    void step();
-    void begin(int i);
+    void begin(int lane);  // the next episode not begun on this lane, or none
 
     Run& run_;
     const TrainObserver& observer_;
-    int episodes_, i_ = 0;
-    RolloutOptions watch_;
-    std::optional<Episode> episode_;
-    std::vector<float> mu_, a_;
+    int episodes_, begun_ = 0, recorded_ = 0, playing_ = 0;
+    std::vector<RolloutOptions> watch_;          // by lane (an Episode keeps a reference to its own)
+    std::vector<std::optional<Episode>> episode_;  // by lane
+    std::vector<int> index_;                     // by lane: the test episode it plays
+    std::vector<std::vector<float>> mu_, a_;     // by lane
+    std::vector<std::optional<EpisodeResult>> ended_;  // by test episode, until recorded
   };
+  // The test env of a lane: lane 0's the run's own, the others made at their first test.
+  Env& test_env(int lane);
   void end_pending(Agents& agents, const TrainObserver& observer);
 
   // Checkpoints (run_checkpoint.cpp).
@@ -137,6 +148,7 @@ class Run {
   Config config_;
   RunDirectory files_;
   std::unique_ptr<Env> env_, test_env_;
+  std::vector<std::unique_ptr<Env>> lane_envs_;  // the batched tests' other lanes' test envs
   ActionMap actions_;
   std::unique_ptr<ExplorationNoise> noise_;
   EpsilonSchedule eps_schedule_;

@@ -20,7 +20,7 @@ void refuse_changes(const Config& original, const Config& now, const std::string
     if (resume_may_change(key)) continue;
     throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
                                  "checkpoint_every, keep_checkpoints, device, threads, engine, cuda_graphs, "
-                                 "fused_optimizer, regroup_tail and test_actor may change",
+                                 "fused_optimizer, regroup_tail, test_actor and test_episodes_at_once may change",
                                  what, key, value_text(original, key)));
   }
 }

@@ -14,6 +14,7 @@
 // and files it uses.
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -72,7 +73,10 @@ class BatchedDDPG final : public Update {
 
   std::int64_t size() const override { return k_; }
   // mu(s) of every agent for one observation each: observations [K, obs], actions [K, act], host memory.
-  void act(const float* observations, float* actions) override;
+  void act(const float* observations, float* actions) override { act_rows(observations, actions, 1); }
+  // The same for `rows` observations each ([K, rows, obs], [K, rows, act]): one forward pass (on CUDA a
+  // graph replay) for them all; each row count its own buffers and graph, made at its first call.
+  void act_rows(const float* observations, float* actions, std::int64_t rows) override;
   // Agent k's minibatch rows (ReplayBuffer::sample_rows), in host memory the device copies from.
   float* minibatch(std::int64_t k) override;
   void update(const std::vector<bool>& updating, const std::vector<bool>& actor_updating = {}) override;
@@ -145,7 +149,14 @@ class BatchedDDPG final : public Update {
   void make_calls(GraphOptions graphs, bool cuda_graphs);
   void update_on_device(bool with_actor);  // the update itself, on batch_ and updating_
   void soft_update_flat(Net& target, const Net& source, const torch::Tensor& rate) const;
-  void act_on_device();
+  // Acting on `rows` observations per agent: fixed device tensors (a CUDA graph reads and writes fixed
+  // addresses) with pinned host copies, and the graph.
+  struct Acting {
+    torch::Tensor obs_in, obs_host, actions_out, actions_host;  // [K, rows, obs], [K, rows, act]
+    std::unique_ptr<CopyFence> observations_copied;            // guards obs_host
+    std::unique_ptr<GraphedCall> call;
+  };
+  Acting& acting(std::int64_t rows);
   // Agent k's slice of a network, as the module's parameters and batch norm buffers.
   void copy_slice(const Net& net, std::int64_t k, const NetworkImpl& to) const;
   void load_slice(Net& net, std::int64_t k, const NetworkImpl& from);
@@ -159,14 +170,15 @@ class BatchedDDPG final : public Update {
   bool mask_terminals_;
   bool fused_;  // fused_optimizer on CUDA, with the kernels built
   Net actor_, critic_, actor_target_, critic_target_;
-  // The update's and acting's inputs and outputs: fixed device tensors (a CUDA graph reads and writes
-  // fixed addresses) with pinned host copies.
-  torch::Tensor batch_, updating_, actor_updating_, obs_in_, actions_out_;  // updating_ [K] bool
-  torch::Tensor batch_host_, updating_host_, actor_updating_host_, obs_host_, actions_host_;
+  // The update's inputs: fixed device tensors (a CUDA graph reads fixed addresses) with pinned host copies.
+  torch::Tensor batch_, updating_, actor_updating_;  // updating_ [K] bool
+  torch::Tensor batch_host_, updating_host_, actor_updating_host_;
   torch::Tensor sum_critic_loss_, sum_actor_loss_, sum_q_;  // [K] running sums, on the device
   std::vector<std::int64_t> counts_, actor_counts_;          // updates per agent since its stats were taken
-  std::unique_ptr<CopyFence> inputs_copied_, observations_copied_;  // guard the pinned host copies
-  std::unique_ptr<GraphedCall> update_call_, critic_call_, act_call_;
+  std::unique_ptr<CopyFence> inputs_copied_;  // guards batch_host_
+  std::unique_ptr<GraphedCall> update_call_, critic_call_;
+  GraphOptions graphs_;                                   // for each Acting's call
+  std::map<std::int64_t, std::unique_ptr<Acting>> acting_;  // by rows per agent
   std::int64_t critic_calls_ = 0;  // how often the critic-only update ran
   std::vector<double> actor_lr_, critic_lr_;  // per agent, for the states copied out
   std::unique_ptr<AgentState> scratch_;       // agent(k)'s copy

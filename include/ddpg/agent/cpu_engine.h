@@ -50,6 +50,10 @@ class CpuEngine final : public Update {
 
   std::int64_t size() const override { return 1; }
   void act(const float* observations, float* actions) override { act_one(observations, actions); }
+  void act_rows(const float* observations, float* actions, std::int64_t rows) override {
+    for (std::int64_t r = 0; r < rows; ++r)
+      act_one(observations + r * state_.observation_size(), actions + r * state_.action_size());
+  }
   float* minibatch(std::int64_t) override { return rows_.rows(); }
   void update(const std::vector<bool>& updating, const std::vector<bool>& actor) override;
   UpdateStats take_update_stats(std::int64_t k) override;

@@ -45,6 +45,10 @@ class Update {
   // mu(s) without noise for every agent: observations [K, obs] in, actions [K, act] out (host memory),
   // in the actor's output units ([-1, 1], its tanh).
   virtual void act(const float* observations, float* actions) = 0;
+  // mu(s) for `rows` observations of every agent at once (a batched test's episodes side by side):
+  // [K, rows, obs] in, [K, rows, act] out. Each row is the action act() gives its observation, up to the
+  // rounding of a product over more rows.
+  virtual void act_rows(const float* observations, float* actions, std::int64_t rows) = 0;
   // Where agent k's minibatch goes before update(): N rows of s, a, r, s', terminal, host memory.
   virtual float* minibatch(std::int64_t k) = 0;
   // One update of the agents whose `updating` is set, each on its minibatch; of those, the agents

@@ -26,6 +26,8 @@ struct Config {
   // The noise-free tests act through: "exported" (each run's TorchScript policy, as `ddpg eval` runs it),
   // "batched" (the group's actor, every due run's test steps at once) or "auto" (batched on CUDA).
   std::string test_actor = "auto";
+  // Batched tests: how many of a run's test episodes play at once, each on a test env of its own.
+  int test_episodes_at_once = 16;
 
   // Budget
   int episodes = 100;
