@@ -8,7 +8,8 @@
 # test_bg: the whole suite in the background (nice 19, TEST_JOBS jobs, default 6) beside a study, so that one
 #          hold does both; `wait` and `collect` bring its log back as $OUT/ctest.log and print its summary
 # paper_bench: where a paper-preset group step's time goes with the study's tests (10 episodes every 5,000
-#          steps), 10 runs of PAPER_ENV (default HalfCheetah-v4), batch norm on and off: what a study would take
+#          steps), 10 runs of PAPER_ENV (default HalfCheetah-v4), batch norm on and off, each with a run's test
+#          episodes all at once and one after another (test_episodes_at_once): what a study would take
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # profile: issue 37's targets: the CUDA bench's update rows (each graph's kernel count; cleanrl's update
@@ -24,7 +25,8 @@
 #          (the device keeps such a process until the machine goes back); poll with `collect`. Every group
 #          at once in one process (each its own stream); JOBS=1: one group at a time; MIX=1: --mix-tasks;
 #          TASKS="HalfCheetah-v4 Pusher-v4": the study's grid cut to those envs (its name kept inside, so the
-#          records join the study's; the directory is named for the cut, e.g. mujoco_HalfCheetah_Pusher)
+#          records join the study's; the directory is named for the cut, e.g. mujoco_HalfCheetah_Pusher);
+#          GRID="batch_norm = [false]": another grid key's line replaced the same way (';' between several)
 # batch_norm: the CUDA tests (the graphed and eager update, and an agent against the CPU reference, each with
 #          the paper's batch norm too) and where a paper-preset group step's time goes (HalfCheetah, K = 1, 10)
 # tests_batched: 10-seed groups (report Pendulum, cleanrl Hopper) trained with test_actor = exported and
@@ -104,9 +106,12 @@ fi
 
 if want paper_bench; then
   stamp "paper_bench: 10 paper-preset runs of ${PAPER_ENV:-HalfCheetah-v4}, tested as the study tests, batch norm on and off"
-  for bn in true false; do
-    $DDPG bench --device cuda --group 10 --preset paper --env "${PAPER_ENV:-HalfCheetah-v4}" --steps 6000 --set batch_norm=$bn \
-      --set test_every=0 --set test_every_steps=5000 --set test_episodes=10 | tee "$OUT/paper_bench_bn_$bn.md"
+  for bn in true false; do  # each with a run's 10 test episodes at once (the default) and one after another
+    for at_once in 16 1; do
+      $DDPG bench --device cuda --group 10 --preset paper --env "${PAPER_ENV:-HalfCheetah-v4}" --steps 6000 --set batch_norm=$bn \
+        --set test_every=0 --set test_every_steps=5000 --set test_episodes=10 --set test_episodes_at_once=$at_once |
+        tee "$OUT/paper_bench_bn_${bn}_at_once_$at_once.md"
+    done
   done
 fi
 
@@ -178,6 +183,25 @@ if [ -n "${TASKS:-}" ]; then  # a lease's share of a study: its one `env = [...]
   sed "s/^env = .*/env = [${envs%, }]  # cut by gpu_check.sh TASKS/" "$STUDY" > "$cut"
   [ "$(grep -c '^env = ' "$cut")" = 1 ] || { echo "gpu_check.sh: TASKS needs $STUDY to have one 'env = [...]' line"; exit 2; }
   STUDY=$cut
+fi
+if [ -n "${GRID:-}" ]; then  # the same for other grid keys: GRID="batch_norm = [false]" (several: ';' between)
+  mkdir -p build-cuda/studies
+  cut="build-cuda/studies/$(basename "$STUDY" .toml)"
+  cp "$STUDY" "$cut.grid"
+  IFS=';' read -ra lines <<< "$GRID"
+  for line in "${lines[@]}"; do
+    line=$(echo "$line" | sed 's/^ *//; s/ *$//')
+    key=${line%% =*}
+    [ "$(grep -c "^$key = " "$cut.grid")" = 1 ] || { echo "gpu_check.sh: GRID needs $STUDY to have one '$key = [...]' line"; exit 2; }
+    sed -i "s/^$key = .*/$line  # cut by gpu_check.sh GRID/" "$cut.grid"
+    cut="${cut}_$key-$(echo "${line#*=}" | tr -d ' []"' | tr ',' '-')"
+  done
+  mv "$(dirname "$cut")/$(basename "$STUDY" .toml).grid" "$cut.toml"
+  STUDY=$cut.toml
+fi
+if [ -n "${TASKS:-}${GRID:-}" ]; then  # a cut trains only: its [comparisons] may name arms it has not (the full
+  # study file's report, over every lease's records joined, makes them)
+  awk '/^\[/ { skip = ($0 ~ /^\[comparisons\]/) } !skip' "$STUDY" > "$STUDY.tmp" && mv "$STUDY.tmp" "$STUDY"
 fi
 STUDY_NAME=$(basename "$STUDY" .toml)
 if want mujoco_study; then
