@@ -187,16 +187,17 @@ fi
 if [ -n "${GRID:-}" ]; then  # the same for other grid keys: GRID="batch_norm = [false]" (several: ';' between)
   mkdir -p build-cuda/studies
   cut="build-cuda/studies/$(basename "$STUDY" .toml)"
-  cp "$STUDY" "$cut.grid"
+  grid=$(mktemp)
+  cp "$STUDY" "$grid"
   IFS=';' read -ra lines <<< "$GRID"
   for line in "${lines[@]}"; do
     line=$(echo "$line" | sed 's/^ *//; s/ *$//')
     key=${line%% =*}
-    [ "$(grep -c "^$key = " "$cut.grid")" = 1 ] || { echo "gpu_check.sh: GRID needs $STUDY to have one '$key = [...]' line"; exit 2; }
-    sed -i "s/^$key = .*/$line  # cut by gpu_check.sh GRID/" "$cut.grid"
+    [ "$(grep -c "^$key = " "$grid")" = 1 ] || { echo "gpu_check.sh: GRID needs $STUDY to have one '$key = [...]' line"; exit 2; }
+    sed -i "s/^$key = .*/$line  # cut by gpu_check.sh GRID/" "$grid"
     cut="${cut}_$key-$(echo "${line#*=}" | tr -d ' []"' | tr ',' '-')"
   done
-  mv "$(dirname "$cut")/$(basename "$STUDY" .toml).grid" "$cut.toml"
+  mv "$grid" "$cut.toml"
   STUDY=$cut.toml
 fi
 if [ -n "${TASKS:-}${GRID:-}" ]; then  # a cut trains only: its [comparisons] may name arms it has not (the full
