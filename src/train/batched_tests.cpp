@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <memory>
+#include <numeric>
 
 #include <torch/types.h>
 
 namespace ddpg {
+
 bool tests_act_batched(const Config& config, const std::string& device) {
   return config.test_actor == "batched" || (config.test_actor == "auto" && torch::Device(device).is_cuda());
 }
@@ -19,20 +21,17 @@ void run_tests_together(const std::vector<Run*>& due, Agents& agents, const Trai
     lanes = std::max(lanes, tests[i]->lanes());
     if (!tests[i]->done()) testing.push_back(static_cast<int>(i));
   }
-  struct Row {
-    int test, lane;
-  };
-  std::vector<Row> rows;
-  std::vector<int> who, lane, each;
+  // One row per playing episode: its test (position in `due`), run, lane, observation and mu.
+  std::vector<int> test, who, lane, rows;
   std::vector<const float*> s;
   std::vector<float*> mu;
   while (!testing.empty()) {
-    rows.clear(), who.clear(), lane.clear(), s.clear(), mu.clear();
+    test.clear(), who.clear(), lane.clear(), s.clear(), mu.clear();
     for (int i : testing) {
       Run::Test& t = *tests[static_cast<std::size_t>(i)];
       for (int l = 0; l < t.lanes(); ++l) {
         if (!t.playing(l)) continue;
-        rows.push_back({i, l});
+        test.push_back(i);
         who.push_back(due[static_cast<std::size_t>(i)]->index());
         lane.push_back(l);
         s.push_back(t.observation(l));
@@ -40,11 +39,11 @@ void run_tests_together(const std::vector<Run*>& due, Agents& agents, const Trai
       }
     }
     agents.act(who, lane, lanes, s, mu);
-    each.resize(rows.size());
-    for (std::size_t r = 0; r < rows.size(); ++r) each[r] = static_cast<int>(r);
-    pool.for_each(each, [&](int r) {
-      const Row& row = rows[static_cast<std::size_t>(r)];
-      tests[static_cast<std::size_t>(row.test)]->step_with_mu(row.lane);
+    rows.resize(test.size());
+    std::iota(rows.begin(), rows.end(), 0);
+    pool.for_each(rows, [&](int r) {
+      const auto k = static_cast<std::size_t>(r);
+      tests[static_cast<std::size_t>(test[k])]->step_with_mu(lane[k]);
     });
     std::vector<int> still;
     for (int i : testing) {

@@ -224,7 +224,6 @@ Run::Test::Test(Run& run, const TrainObserver& observer, int lanes)
 
 void Run::Test::begin(int lane) {
   const auto l = static_cast<std::size_t>(lane);
-  if (episode_[l]) --playing_;
   episode_[l].reset();
   if (begun_ >= episodes_) return;
   const int i = begun_++;
@@ -233,7 +232,6 @@ void Run::Test::begin(int lane) {
   if (observer_.watch_test_episode)
     watch_[l].on_step = observer_.watch_test_episode(run_.index_, run_.ending_->after_episode, i);
   episode_[l].emplace(run_.test_env(lane), test_episode_seed(run_.config_.seed, i), watch_[l]);
-  ++playing_;
 }
 
 // Through the group's actor: the exported policy's clip and scaling, as ActionMap computes them.

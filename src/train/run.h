@@ -2,6 +2,7 @@
 // One run of the loop (trainer.cpp): everything of a run but its agent (agents.h): its env and
 // test env, action handling, noise, generators, files, and where it stands (Progress), which its
 // checkpoints carry (run_checkpoint.cpp).
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -92,7 +93,7 @@ class Run {
   class Test {
    public:
     Test(Run& run, const TrainObserver& observer, int lanes = 1);
-    bool done() const { return playing_ == 0; }
+    bool done() const { return std::none_of(episode_.begin(), episode_.end(), [](const auto& e) { return e.has_value(); }); }
     int lanes() const { return static_cast<int>(episode_.size()); }
     bool playing(int lane) const { return episode_[static_cast<std::size_t>(lane)].has_value(); }
     const float* observation(int lane) const { return episode_[static_cast<std::size_t>(lane)]->observation(); }
@@ -109,7 +110,7 @@ class Run {
 
     Run& run_;
     const TrainObserver& observer_;
-    int episodes_, begun_ = 0, recorded_ = 0, playing_ = 0;
+    int episodes_, begun_ = 0, recorded_ = 0;
     std::vector<RolloutOptions> watch_;          // by lane (an Episode keeps a reference to its own)
     std::vector<std::optional<Episode>> episode_;  // by lane
     std::vector<int> index_;                     // by lane: the test episode it plays
