@@ -1,5 +1,6 @@
 #include "ddpg/base/config.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -404,11 +405,17 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
   return keys;
 }
 
+const std::vector<std::string>& resume_changeable_keys() {
+  static const std::vector<std::string> keys = {
+      "episodes", "total_timesteps", "checkpoint_every", "keep_checkpoints", "device",     "tensorboard",
+      "threads",  "engine",          "cuda_graphs",      "fused_optimizer",  "regroup_tail", "test_actor",
+      "test_episodes_at_once"};
+  return keys;
+}
+
 bool resume_may_change(const std::string& key) {
-  return key == "episodes" || key == "total_timesteps" || key == "checkpoint_every" || key == "keep_checkpoints" ||
-         key == "device" || key == "tensorboard" ||
-         key == "threads" || key == "engine" || key == "cuda_graphs" || key == "fused_optimizer" || key == "regroup_tail" ||
-         key == "test_actor" || key == "test_episodes_at_once";
+  const auto& keys = resume_changeable_keys();
+  return std::find(keys.begin(), keys.end(), key) != keys.end();
 }
 
 std::string value_text(const Config& c, const std::string& key) {

@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
@@ -18,10 +19,10 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Progress, episode, in_episode, e
 void refuse_changes(const Config& original, const Config& now, const std::string& what) {
   for (const auto& key : differing_keys(original, now)) {
     if (resume_may_change(key)) continue;
-    throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only episodes, "
-                                 "checkpoint_every, keep_checkpoints, device, threads, engine, cuda_graphs, "
-                                 "fused_optimizer, regroup_tail, test_actor and test_episodes_at_once may change",
-                                 what, key, value_text(original, key)));
+    const auto& keys = resume_changeable_keys();
+    throw UsageError(fmt::format("cannot resume {} with a different '{}' (the run has {}); only {} and {} may change",
+                                 what, key, value_text(original, key),
+                                 fmt::join(keys.begin(), keys.end() - 1, ", "), keys.back()));
   }
 }
 

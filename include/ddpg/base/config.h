@@ -122,7 +122,8 @@ bool is_list_key(const std::string& key);
 
 // Keys whose values differ between a and b, in table order.
 std::vector<std::string> differing_keys(const Config& a, const Config& b);
-// Keys a resumed run may change: budgets, checkpointing, device, threads.
+// Keys a resumed run may change: budgets, checkpointing, device, threads, how it computes (not what).
+const std::vector<std::string>& resume_changeable_keys();
 bool resume_may_change(const std::string& key);
 
 // The whole config as TOML, every key, loadable by apply_toml.
