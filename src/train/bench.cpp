@@ -277,13 +277,15 @@ void update_rows(const BenchOptions& o, const torch::Device& device, const Path&
 }
 
 // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay (its
-// status names the kernels it launches). The report preset on Pendulum's shapes, and CleanRL's on
-// HalfCheetah's (17 observations, 6 actions), there with the fused optimizer kernels and without.
+// status names the kernels it launches). The report preset on Pendulum's shapes, CleanRL's on
+// HalfCheetah's (17 observations, 6 actions), there with the fused optimizer kernels and without, and the
+// paper's (400-300, batch 64) on HalfCheetah's with its batch norm and without: what batch norm adds.
 void batched_rows(const BenchOptions& o, const torch::Device& device, std::vector<BenchRow>& rows) {
   struct Case {
     const char* preset;
     int obs, act, k, batch;
     bool fused;
+    bool batch_norm = false;  // read for the paper preset only
   };
   std::vector<Case> cases = {{"report", 3, 1, 1, 64, true},     {"report", 3, 1, 1, 256, true},
                              {"report", 3, 1, 10, 256, true},    {"report", 3, 1, 40, 256, true},
@@ -291,12 +293,14 @@ void batched_rows(const BenchOptions& o, const torch::Device& device, std::vecto
   for (int k : {1, 10, 30})
     for (bool fused : {true, false})
       if (fused || (device.is_cuda() && fused_kernels_built())) cases.push_back({"cleanrl", 17, 6, k, 256, fused});
+  for (bool bn : {true, false}) cases.push_back({"paper", 17, 6, 10, 64, true, bn});
   for (const Case& c : cases) {
     std::vector<std::unique_ptr<AgentState>> starts;
     std::vector<const AgentState*> views;
     Config cf = preset(c.preset);
     cf.batch_size = c.batch;
     cf.fused_optimizer = c.fused;
+    if (cf.preset == "paper") cf.batch_norm = c.batch_norm;
     for (int i = 0; i < c.k; ++i) {
       cf.seed = static_cast<std::uint64_t>(i + 1);
       starts.push_back(initial_state(cf, c.obs, c.act, torch::kCPU));
@@ -311,9 +315,12 @@ void batched_rows(const BenchOptions& o, const torch::Device& device, std::vecto
     }
     const std::vector<bool> all(static_cast<std::size_t>(c.k), true);
     const double t = time_per_call(o.seconds / 2, [&] { agents.update(all); }, device);
-    const std::string what = c.obs == 3 ? fmt::format("update of {} agents, batch {}", c.k, c.batch)
-                                        : fmt::format("update of {} cleanrl agents (HalfCheetah's shapes){}", c.k,
-                                                      c.fused ? "" : ", ATen optimizer");
+    const std::string what =
+        c.obs == 3 ? fmt::format("update of {} agents, batch {}", c.k, c.batch)
+        : cf.preset == "paper"
+            ? fmt::format("update of {} paper agents (HalfCheetah's shapes, batch {}), batch norm {}", c.k, c.batch,
+                          c.batch_norm ? "on" : "off")
+            : fmt::format("update of {} cleanrl agents (HalfCheetah's shapes){}", c.k, c.fused ? "" : ", ATen optimizer");
     rows.push_back({what, t * 1e3, "ms",
                     fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / c.k, agents.graph_status())});
     if (const std::int64_t peak = device_memory_peak(device); peak >= 0 && c.obs == 3)
