@@ -264,6 +264,60 @@ TEST(BatchedDDPG, AnAgentMovesToAnAgentStateAndBack) {
 }
 
 
+// batch_norm_each's two forms against BatchNorm1d (the reference's layer) run on each agent alone: the
+// output, the gradients of input, scale and shift, and the running statistics of the agents `track` marks,
+// the others' bit for bit as they were; then eval mode. The one-call form is CUDA's (fused_batch_norm);
+// here it runs on the CPU, where training keeps the written-out form.
+TEST(BatchNormEach, BothFormsAreEachAgentsBatchNorm1dAndMoveOnlyTheMarkedStatistics) {
+  const std::int64_t k = 3, n = 16, f = 5;
+  const double momentum = 0.1, eps = 1e-5;
+  torch::manual_seed(3);
+  const auto x0 = torch::randn({k, n, f}) * 2 + 1, gamma0 = torch::rand({k, f}) + 0.5, beta0 = torch::randn({k, f});
+  const auto mean0 = torch::randn({k, f}), var0 = torch::rand({k, f}) + 0.5, upstream = torch::randn({k, n, f});
+  const auto track = torch::tensor(std::vector<int>{1, 0, 1}).to(torch::kBool);
+  for (bool one_call : {true, false}) {
+    SCOPED_TRACE(one_call ? "one call" : "written out");
+    auto x = x0.clone().requires_grad_(true), gamma = gamma0.clone().requires_grad_(true);
+    auto beta = beta0.clone().requires_grad_(true);
+    auto mean = mean0.clone(), var = var0.clone();
+    const auto y = batch_norm_each(x, gamma, beta, mean, var, track, momentum, eps, one_call);
+    (y * upstream).sum().backward();
+    const auto eval = batch_norm_each(x0, gamma0, beta0, mean, var, {}, momentum, eps, one_call);
+    for (std::int64_t a = 0; a < k; ++a) {
+      SCOPED_TRACE("agent " + std::to_string(a));
+      torch::nn::BatchNorm1d bn(torch::nn::BatchNorm1dOptions(f).momentum(momentum).eps(eps));
+      {
+        torch::NoGradGuard no_grad;
+        bn->weight.copy_(gamma0[a]);
+        bn->bias.copy_(beta0[a]);
+        bn->running_mean.copy_(mean0[a]);
+        bn->running_var.copy_(var0[a]);
+      }
+      auto xa = x0[a].clone().requires_grad_(true);
+      const auto ya = bn->forward(xa);
+      (ya * upstream[a]).sum().backward();
+      EXPECT_TRUE(torch::allclose(y[a], ya, 1e-5, 1e-6));
+      EXPECT_TRUE(torch::allclose(x.grad()[a], xa.grad(), 1e-4, 1e-5));
+      EXPECT_TRUE(torch::allclose(gamma.grad()[a], bn->weight.grad(), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(beta.grad()[a], bn->bias.grad(), 1e-5, 1e-5));
+      if (track[a].item<bool>()) {
+        EXPECT_TRUE(torch::allclose(mean[a], bn->running_mean, 1e-6, 1e-7));
+        EXPECT_TRUE(torch::allclose(var[a], bn->running_var, 1e-6, 1e-7));
+      } else {
+        EXPECT_TRUE(torch::equal(mean[a], mean0[a])) << "an agent that was not tracked moved its running mean";
+        EXPECT_TRUE(torch::equal(var[a], var0[a])) << "an agent that was not tracked moved its running variance";
+      }
+      bn->eval();
+      {
+        torch::NoGradGuard no_grad;  // eval mode against the statistics as batch_norm_each left them
+        bn->running_mean.copy_(mean[a]);
+        bn->running_var.copy_(var[a]);
+      }
+      EXPECT_TRUE(torch::allclose(eval[a], bn->forward(x0[a]), 1e-5, 1e-6));
+    }
+  }
+}
+
 // Batch norm trains in groups: a group of the paper preset is batched.
 TEST(BatchedDDPG, TrainsBatchNormInGroups) {
   const Config c = paper_preset();

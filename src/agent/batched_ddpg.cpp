@@ -90,6 +90,7 @@ BatchedDDPG::BatchedDDPG(const std::vector<const AgentState*>& starts, torch::De
   act_ = first.action_size();
   batch_size_ = c.batch_size;
   fused_ = c.fused_optimizer && device.is_cuda() && fused_kernels_built();
+  one_call_batch_norm_ = c.fused_batch_norm && device.is_cuda();
   gamma_ = c.gamma;
   mask_terminals_ = c.mask_terminals;
 
@@ -196,7 +197,7 @@ const std::vector<std::string>& BatchedDDPG::shared_keys() {
   static const std::vector<std::string> keys = {
       "actor_hidden", "critic_hidden",       "critic_action_layer", "batch_norm",       "target_batch_norm",
       "gamma", "batch_size",   "critic_weight_decay", "mask_terminals",      "policy_frequency", "device",
-      "engine", "cuda_graphs", "fused_optimizer", "regroup_tail", "test_actor"};
+      "engine", "cuda_graphs", "fused_optimizer", "fused_batch_norm", "regroup_tail", "test_actor"};
   return keys;
 }
 
@@ -327,6 +328,53 @@ BatchedDDPG::Net BatchedDDPG::make_net(const NetworkImpl& module, bool trained) 
   return net;
 }
 
+torch::Tensor batch_norm_each(const torch::Tensor& x, const torch::Tensor& gamma, const torch::Tensor& beta,
+                              const torch::Tensor& running_mean, const torch::Tensor& running_var,
+                              const torch::Tensor& track, double momentum, double eps, bool one_call) {
+  if (one_call) {
+    // Agent k's feature f is column k F + f of [N, K F]: per column, batch norm is each agent's own.
+    const std::int64_t k = x.size(0), n = x.size(1), f = x.size(2);
+    const auto columns = x.transpose(0, 1).reshape({n, k * f});
+    if (!track.defined())
+      return torch::batch_norm(columns, gamma.reshape({k * f}), beta.reshape({k * f}), running_mean.view({k * f}),
+                               running_var.view({k * f}), /*training=*/false, momentum, eps, /*cudnn_enabled=*/true)
+          .view({n, k, f})
+          .transpose(0, 1);
+    // torch::batch_norm moves every column's statistics, and its backward keeps the tensors it was given:
+    // it moves copies, of which the marked agents' are taken.
+    torch::Tensor mean, var;
+    {
+      torch::NoGradGuard no_grad;
+      mean = running_mean.clone();
+      var = running_var.clone();
+    }
+    const auto y = torch::batch_norm(columns, gamma.reshape({k * f}), beta.reshape({k * f}), mean.view({k * f}),
+                                     var.view({k * f}), /*training=*/true, momentum, eps, /*cudnn_enabled=*/true);
+    {
+      torch::NoGradGuard no_grad;
+      const auto on = track.unsqueeze(1);
+      running_mean.copy_(torch::where(on, mean, running_mean));
+      running_var.copy_(torch::where(on, var, running_var));
+    }
+    return y.view({n, k, f}).transpose(0, 1);
+  }
+  const auto g = gamma.unsqueeze(1), b = beta.unsqueeze(1);
+  if (!track.defined())
+    return (x - running_mean.unsqueeze(1)) * (g / (running_var.unsqueeze(1) + eps).sqrt()) + b;
+  const auto mean = x.mean(1, /*keepdim=*/true);
+  const auto centred = x - mean;
+  const auto var = centred.pow(2).mean(1, /*keepdim=*/true);  // biased, as BatchNorm1d normalizes
+  {
+    torch::NoGradGuard no_grad;  // the running statistics move for the agents `track` marks
+    const double unbiased = static_cast<double>(x.size(1)) / static_cast<double>(x.size(1) - 1);
+    const auto on = track.unsqueeze(1);
+    auto rm = running_mean, rv = running_var;
+    rm.copy_(torch::where(on, mean.squeeze(1).detach() * momentum + rm * (1 - momentum), rm));
+    rv.copy_(torch::where(on, var.squeeze(1).detach() * (unbiased * momentum) + rv * (1 - momentum), rv));
+  }
+  return centred * (var + eps).rsqrt() * g + b;
+}
+
 // b + x W^T for every agent: one batched product on a GPU. On the CPU, agent by agent, each a batch of
 // one, so that an agent's bits never depend on its group: LibTorch 2.x's CPU batched product rounds a
 // product with one output column (the critic's last layer) differently for a batch of K than for a
@@ -344,25 +392,9 @@ torch::Tensor BatchedDDPG::forward(const Net& net, const torch::Tensor& x, const
                                    const torch::Tensor& track) const {
   torch::Tensor y = x;
   for (std::size_t l = 0; l < net.layers.size(); ++l) {
-    if (net.layers[l].norm > 0) {  // batch norm of the state path, each agent over its own minibatch
-      const auto gamma = net.gamma[l].unsqueeze(1), beta = net.beta[l].unsqueeze(1);
-      if (!track.defined()) {
-        y = (y - net.running_mean[l].unsqueeze(1)) * (gamma / (net.running_var[l].unsqueeze(1) + net.eps).sqrt()) + beta;
-      } else {
-        const auto mean = y.mean(1, /*keepdim=*/true);
-        const auto centred = y - mean;
-        const auto var = centred.pow(2).mean(1, /*keepdim=*/true);  // biased, as BatchNorm1d normalizes
-        {
-          torch::NoGradGuard no_grad;  // the running statistics move for the agents `track` marks
-          const double m = net.momentum, unbiased = static_cast<double>(y.size(1)) / static_cast<double>(y.size(1) - 1);
-          const auto on = track.unsqueeze(1);
-          auto rm = net.running_mean[l], rv = net.running_var[l];
-          rm.copy_(torch::where(on, mean.squeeze(1).detach() * m + rm * (1 - m), rm));
-          rv.copy_(torch::where(on, var.squeeze(1).detach() * (unbiased * m) + rv * (1 - m), rv));
-        }
-        y = centred * (var + net.eps).rsqrt() * gamma + beta;
-      }
-    }
+    if (net.layers[l].norm > 0)  // batch norm of the state path, each agent over its own minibatch
+      y = batch_norm_each(y, net.gamma[l], net.beta[l], net.running_mean[l], net.running_var[l], track, net.momentum,
+                          net.eps, one_call_batch_norm_);
     if (static_cast<int>(l) == net.join) y = torch::cat({y, second}, 2);
     y = activate(affine(net.b[l], y, net.W[l]), net.layers[l].activation);
   }

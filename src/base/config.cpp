@@ -40,6 +40,7 @@ const std::vector<Field>& fields() {
       {"engine", &Config::engine, "update path: auto (the CPU engine where it applies) or reference (autograd)", "ours: cpu_engine.h"},
       {"cuda_graphs", &Config::cuda_graphs, "on CUDA, replay the batched update and acting as CUDA graphs (false: run them eagerly)", "ours: cuda_graph.h"},
       {"fused_optimizer", &Config::fused_optimizer, "on CUDA, each network's Adam step and soft update as one kernel over its parameters, rounding as the ATen ops do (false: as ATen ops, about 30 kernels)", "ours: cuda_kernels.h"},
+      {"fused_batch_norm", &Config::fused_batch_norm, "on CUDA, each batch norm layer of a group's agents as one torch::batch_norm over their features side by side, rounding as LibTorch's batch norm (false: written out per agent, about 20 kernels a layer)", "ours: batched_ddpg.h"},
       {"test_actor", &Config::test_actor, "what the noise-free tests act through: exported (each run's TorchScript policy, as ddpg eval runs it), batched (the group's actor, all due runs' test steps at once) or auto (batched on CUDA, else exported)", "ours: trainer.cpp"},
       {"test_episodes_at_once", &Config::test_episodes_at_once, "batched tests: how many of a run's test episodes play at once, each on a test env of its own (1: one after another); each episode starts from its own seed, so the episodes are the same either way", "ours: batched_tests.cpp"},
       {"regroup_tail", &Config::regroup_tail, "a batched group whose runs are half done goes on as a group of the unfinished ones (each run's bytes as before on the CPU; on CUDA the smaller batch may round differently)", "ours: agents.h"},
@@ -408,8 +409,8 @@ std::vector<std::string> differing_keys(const Config& a, const Config& b) {
 const std::vector<std::string>& resume_changeable_keys() {
   static const std::vector<std::string> keys = {
       "episodes", "total_timesteps", "checkpoint_every", "keep_checkpoints", "device",     "tensorboard",
-      "threads",  "engine",          "cuda_graphs",      "fused_optimizer",  "regroup_tail", "test_actor",
-      "test_episodes_at_once"};
+      "threads",  "engine",          "cuda_graphs",      "fused_optimizer",  "fused_batch_norm", "regroup_tail",
+      "test_actor", "test_episodes_at_once"};
   return keys;
 }
 

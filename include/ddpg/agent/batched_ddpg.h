@@ -47,6 +47,18 @@ void masked_adam(torch::Tensor& p, const torch::Tensor& grad, torch::Tensor& exp
 // Whether this build has the fused CUDA kernels (a CUDA build with a CUDA compiler).
 bool fused_kernels_built();
 
+// Batch norm of K agents at once, each agent's features over its own rows: x [K, N, F], scale gamma and
+// shift beta [K, F], running mean and variance [K, F] (moved in place). `track` [K] bool defined: train
+// mode, normalizing with each agent's minibatch mean and biased variance and moving the running
+// statistics (BatchNorm1d's momentum, the unbiased variance) of the agents it marks, the others' left
+// exactly as they were; undefined: eval mode, with the running statistics. `one_call` (fused_batch_norm,
+// on CUDA): the K agents' features as the K x F columns of one torch::batch_norm, a few kernels instead
+// of the written-out form's twenty or so; it rounds as LibTorch's batch norm does, which the written-out
+// form (the CPU's, whose bytes the group tests hold) does not.
+torch::Tensor batch_norm_each(const torch::Tensor& x, const torch::Tensor& gamma, const torch::Tensor& beta,
+                              const torch::Tensor& running_mean, const torch::Tensor& running_var,
+                              const torch::Tensor& track, double momentum, double eps, bool one_call);
+
 class BatchedDDPG final : public Update {
  public:
   // The config keys whose values the agents of one group share: the networks, the update's
@@ -169,6 +181,7 @@ class BatchedDDPG final : public Update {
   torch::Tensor tau_;  // [K] float32, each agent's soft-update rate
   bool mask_terminals_;
   bool fused_;  // fused_optimizer on CUDA, with the kernels built
+  bool one_call_batch_norm_;  // fused_batch_norm on CUDA
   Net actor_, critic_, actor_target_, critic_target_;
   // The update's inputs: fixed device tensors (a CUDA graph reads fixed addresses) with pinned host copies.
   torch::Tensor batch_, updating_, actor_updating_;  // updating_ [K] bool

@@ -22,6 +22,7 @@ struct Config {
   std::string engine = "auto";  // auto: the CPU engine where it applies (cpu_engine.h); reference
   bool cuda_graphs = true;      // on CUDA: the batched update and acting replayed as CUDA graphs (cuda_graph.h)
   bool fused_optimizer = true;  // on CUDA: Adam and the soft update one kernel each (src/agent/cuda_kernels.cu)
+  bool fused_batch_norm = true;  // on CUDA: each batch norm layer of a group one torch::batch_norm (batched_ddpg.h)
   bool regroup_tail = true;     // a batched group goes on as a smaller one once half its runs are done
   // The noise-free tests act through: "exported" (each run's TorchScript policy, as `ddpg eval` runs it),
   // "batched" (the group's actor, every due run's test steps at once) or "auto" (batched on CUDA).
