@@ -109,11 +109,19 @@ TEST_F(CpuEngine, OneLayerForwardWithinTheRoundingBudget) {
       cpu::Mlp net(layer, false);
       const auto x = torch::randn({rows, in});
       const auto y = output_of(run_forward(net, x, {}), rows, out);
-      auto expected = at::addmm(linear->bias, x, linear->weight.t());
-      if (act == Activation::kRelu) expected = expected.relu();
-      if (act == Activation::kTanh) expected = expected.tanh();
-      EXPECT_TRUE(within(y, expected,
-                         layer_budget(x, linear->weight, linear->bias, torch::zeros({rows, in}, torch::kFloat64), expected, act)));
+      // Against the layer in float64 (all but exact): once on the GPU host's LibTorch 2.11, under a loaded
+      // suite, this case's tanh layer was 5e-5 from LibTorch's own float32 layer in 6% of its elements and
+      // within budget alone four times after; which of the two was off, this form says next time.
+      const auto affine_act = [&](const torch::Tensor& xs, const torch::Tensor& w, const torch::Tensor& b) {
+        auto z = at::addmm(b, xs, w.t());
+        if (act == Activation::kRelu) z = z.relu();
+        if (act == Activation::kTanh) z = z.tanh();
+        return z;
+      };
+      const auto exact = affine_act(f64(x), f64(linear->weight), f64(linear->bias));
+      const auto budget = layer_budget(x, linear->weight, linear->bias, torch::zeros({rows, in}, torch::kFloat64), exact, act);
+      EXPECT_TRUE(within(y, exact, budget)) << "the engine's layer";
+      EXPECT_TRUE(within(affine_act(x, linear->weight, linear->bias), exact, budget)) << "LibTorch's float32 layer";
     }
   }
 }

@@ -126,12 +126,15 @@ class Group(unittest.TestCase):
                              rows_without_wall(os.path.join(b, "episodes.csv")))
             # With LibTorch 1.13 (Debian's, OpenBLAS) the runs' bits do not depend on the intra-op threads (3
             # here). With 2.11 on the GPU host (2026-12-25) this 256-256 group's agent.pt and eval.csv did
-            # (its episodes.csv rows, above, did not): there the same test episodes, up to rounding.
+            # (its episodes.csv rows, above, did not): there the same test episodes, their returns within 1%.
+            # The final test's 1,000 steps of HalfCheetah carry the agent's rounding on: 0.35% apart on an
+            # H200 (-554.99 against -553.04), the same bytes on an H100 (whose agent.pt differed); a mixed-up env or
+            # agent is far more.
             if libtorch_major() < 2:
                 for name in ["eval.csv", "agent.pt"]:
                     self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
             else:
-                same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"), 1e-3)
+                same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"), 1e-2)
 
     def test_tasks_of_one_shape_share_a_group(self):
         # HalfCheetah-v4 and Walker2d-v4 (17 observations, 6 actions) in one group: each run steps its own
