@@ -279,13 +279,15 @@ void update_rows(const BenchOptions& o, const torch::Device& device, const Path&
 // K agents as one (BatchedDDPG): an update of all K, on random minibatches; on CUDA a graph replay (its
 // status names the kernels it launches). The report preset on Pendulum's shapes, CleanRL's on
 // HalfCheetah's (17 observations, 6 actions), there with the fused optimizer kernels and without, and the
-// paper's (400-300, batch 64) on HalfCheetah's with its batch norm and without: what batch norm adds.
+// paper's (400-300, batch 64) on HalfCheetah's with its batch norm and without: what batch norm adds (on
+// CUDA also with the batch norm written out, fused_batch_norm = false).
 void batched_rows(const BenchOptions& o, const torch::Device& device, std::vector<BenchRow>& rows) {
   struct Case {
     const char* preset;
     int obs, act, k, batch;
     bool fused;
-    bool batch_norm = false;  // read for the paper preset only
+    bool batch_norm = false;        // read for the paper preset only
+    bool fused_batch_norm = true;   // its batch norm in one call a layer, or written out
   };
   std::vector<Case> cases = {{"report", 3, 1, 1, 64, true},     {"report", 3, 1, 1, 256, true},
                              {"report", 3, 1, 10, 256, true},    {"report", 3, 1, 40, 256, true},
@@ -293,14 +295,19 @@ void batched_rows(const BenchOptions& o, const torch::Device& device, std::vecto
   for (int k : {1, 10, 30})
     for (bool fused : {true, false})
       if (fused || (device.is_cuda() && fused_kernels_built())) cases.push_back({"cleanrl", 17, 6, k, 256, fused});
-  for (bool bn : {true, false}) cases.push_back({"paper", 17, 6, 10, 64, true, bn});
+  cases.push_back({"paper", 17, 6, 10, 64, true, true});
+  if (device.is_cuda()) cases.push_back({"paper", 17, 6, 10, 64, true, true, false});  // the CPU has one form
+  cases.push_back({"paper", 17, 6, 10, 64, true, false});
   for (const Case& c : cases) {
     std::vector<std::unique_ptr<AgentState>> starts;
     std::vector<const AgentState*> views;
     Config cf = preset(c.preset);
     cf.batch_size = c.batch;
     cf.fused_optimizer = c.fused;
-    if (cf.preset == "paper") cf.batch_norm = c.batch_norm;
+    if (cf.preset == "paper") {
+      cf.batch_norm = c.batch_norm;
+      cf.fused_batch_norm = c.fused_batch_norm;
+    }
     for (int i = 0; i < c.k; ++i) {
       cf.seed = static_cast<std::uint64_t>(i + 1);
       starts.push_back(initial_state(cf, c.obs, c.act, torch::kCPU));
@@ -319,7 +326,7 @@ void batched_rows(const BenchOptions& o, const torch::Device& device, std::vecto
         c.obs == 3 ? fmt::format("update of {} agents, batch {}", c.k, c.batch)
         : cf.preset == "paper"
             ? fmt::format("update of {} paper agents (HalfCheetah's shapes, batch {}), batch norm {}", c.k, c.batch,
-                          c.batch_norm ? "on" : "off")
+                          !c.batch_norm ? "off" : c.fused_batch_norm ? "on" : "on, written out")
             : fmt::format("update of {} cleanrl agents (HalfCheetah's shapes){}", c.k, c.fused ? "" : ", ATen optimizer");
     rows.push_back({what, t * 1e3, "ms",
                     fmt::format("BatchedDDPG, {:.1f} us per agent; {}", t * 1e6 / c.k, agents.graph_status())});
