@@ -335,11 +335,12 @@ torch::Tensor batch_norm_each(const torch::Tensor& x, const torch::Tensor& gamma
     // Agent k's feature f is column k F + f of [N, K F]: per column, batch norm is each agent's own.
     const std::int64_t k = x.size(0), n = x.size(1), f = x.size(2);
     const auto columns = x.transpose(0, 1).reshape({n, k * f});
-    if (!track.defined())
-      return torch::batch_norm(columns, gamma.reshape({k * f}), beta.reshape({k * f}), running_mean.view({k * f}),
-                               running_var.view({k * f}), /*training=*/false, momentum, eps, /*cudnn_enabled=*/true)
-          .view({n, k, f})
-          .transpose(0, 1);
+    const auto per_agent = [&](const torch::Tensor& y) { return y.view({n, k, f}).transpose(0, 1); };
+    const auto norm = [&](const torch::Tensor& mean, const torch::Tensor& var, bool training) {
+      return per_agent(torch::batch_norm(columns, gamma.reshape({k * f}), beta.reshape({k * f}), mean.view({k * f}),
+                                         var.view({k * f}), training, momentum, eps, /*cudnn_enabled=*/true));
+    };
+    if (!track.defined()) return norm(running_mean, running_var, /*training=*/false);
     // torch::batch_norm moves every column's statistics, and its backward keeps the tensors it was given:
     // it moves copies, of which the marked agents' are taken.
     torch::Tensor mean, var;
@@ -348,15 +349,12 @@ torch::Tensor batch_norm_each(const torch::Tensor& x, const torch::Tensor& gamma
       mean = running_mean.clone();
       var = running_var.clone();
     }
-    const auto y = torch::batch_norm(columns, gamma.reshape({k * f}), beta.reshape({k * f}), mean.view({k * f}),
-                                     var.view({k * f}), /*training=*/true, momentum, eps, /*cudnn_enabled=*/true);
-    {
-      torch::NoGradGuard no_grad;
-      const auto on = track.unsqueeze(1);
-      running_mean.copy_(torch::where(on, mean, running_mean));
-      running_var.copy_(torch::where(on, var, running_var));
-    }
-    return y.view({n, k, f}).transpose(0, 1);
+    const auto y = norm(mean, var, /*training=*/true);
+    torch::NoGradGuard no_grad;
+    const auto on = track.unsqueeze(1);
+    running_mean.copy_(torch::where(on, mean, running_mean));
+    running_var.copy_(torch::where(on, var, running_var));
+    return y;
   }
   const auto g = gamma.unsqueeze(1), b = beta.unsqueeze(1);
   if (!track.defined())
@@ -368,9 +366,9 @@ torch::Tensor batch_norm_each(const torch::Tensor& x, const torch::Tensor& gamma
     torch::NoGradGuard no_grad;  // the running statistics move for the agents `track` marks
     const double unbiased = static_cast<double>(x.size(1)) / static_cast<double>(x.size(1) - 1);
     const auto on = track.unsqueeze(1);
-    auto rm = running_mean, rv = running_var;
-    rm.copy_(torch::where(on, mean.squeeze(1).detach() * momentum + rm * (1 - momentum), rm));
-    rv.copy_(torch::where(on, var.squeeze(1).detach() * (unbiased * momentum) + rv * (1 - momentum), rv));
+    running_mean.copy_(torch::where(on, mean.squeeze(1).detach() * momentum + running_mean * (1 - momentum), running_mean));
+    running_var.copy_(
+        torch::where(on, var.squeeze(1).detach() * (unbiased * momentum) + running_var * (1 - momentum), running_var));
   }
   return centred * (var + eps).rsqrt() * g + b;
 }
