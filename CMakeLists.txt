@@ -132,6 +132,7 @@ add_library(ddpg_core SHARED
   src/policy/action_map.cpp
   src/train/agents.cpp
   src/train/worker_pool.cpp
+  src/train/background_jobs.cpp
   src/train/batched_tests.cpp
   src/train/files_writer.cpp
   src/train/replay_checkpoint.cpp

@@ -8,8 +8,10 @@
 # test_bg: the whole suite in the background (nice 19, TEST_JOBS jobs, default 6) beside a study, so that one
 #          hold does both; `wait` and `collect` bring its log back as $OUT/ctest.log and print its summary
 # paper_bench: where a paper-preset group step's time goes with the study's tests (10 episodes every 5,000
-#          steps), 10 runs of PAPER_ENV (default HalfCheetah-v4): batch norm on (its one-call form and written out,
-#          fused_batch_norm) and off, a run's test episodes at once (PAPER_AT_ONCE=1: one after another)
+#          steps), 10 runs of PAPER_ENV (default HalfCheetah-v4), PAPER_STEPS env steps a run (default 6000),
+#          each of PAPER_ARMS "batch_norm:fused_batch_norm:test_actor" (default: batch norm on, one call a layer,
+#          and off, each with the tests batched and in the background), a run's test episodes at once
+#          (PAPER_AT_ONCE=1: one after another)
 # bench:   the CPU engine against the reference on that CPU; CUDA graph update times; one seed on
 #          CUDA against one CPU core end to end; K seeds as one group for K = 1, 10, 40, 200
 # profile: issue 37's targets: the CUDA bench's update rows (each graph's kernel count; cleanrl's update
@@ -109,11 +111,12 @@ if want paper_bench; then
   # batch norm on with its one-call form (fused_batch_norm, the default) and written out, then off; a run's 10
   # test episodes at once (PAPER_AT_ONCE: the default 16; 1 plays them one after another)
   at_once=${PAPER_AT_ONCE:-16}
-  for arm in "true true" "true false" "false true"; do
-    read -r bn one_call <<< "$arm"
-    $DDPG bench --device cuda --group 10 --preset paper --env "${PAPER_ENV:-HalfCheetah-v4}" --steps 6000 --set batch_norm=$bn \
-      --set fused_batch_norm=$one_call --set test_every=0 --set test_every_steps=5000 --set test_episodes=10 \
-      --set test_episodes_at_once=$at_once | tee "$OUT/paper_bench_bn_${bn}_fused_${one_call}_at_once_$at_once.md"
+  for arm in ${PAPER_ARMS:-true:true:batched true:true:background false:true:batched false:true:background}; do
+    IFS=: read -r bn one_call actor <<< "$arm"
+    $DDPG bench --device cuda --group 10 --preset paper --env "${PAPER_ENV:-HalfCheetah-v4}" --steps "${PAPER_STEPS:-6000}" \
+      --set batch_norm=$bn --set fused_batch_norm=$one_call --set "test_actor=\"$actor\"" --set test_every=0 \
+      --set test_every_steps=5000 --set test_episodes=10 --set test_episodes_at_once=$at_once |
+      tee "$OUT/paper_bench_bn_${bn}_fused_${one_call}_${actor}_at_once_$at_once.md"
   done
 fi
 

@@ -41,7 +41,7 @@ const std::vector<Field>& fields() {
       {"cuda_graphs", &Config::cuda_graphs, "on CUDA, replay the batched update and acting as CUDA graphs (false: run them eagerly)", "ours: cuda_graph.h"},
       {"fused_optimizer", &Config::fused_optimizer, "on CUDA, each network's Adam step and soft update as one kernel over its parameters, rounding as the ATen ops do (false: as ATen ops, about 30 kernels)", "ours: cuda_kernels.h"},
       {"fused_batch_norm", &Config::fused_batch_norm, "on CUDA, each batch norm layer of a group's agents as one torch::batch_norm over their features side by side, rounding as LibTorch's batch norm (false: written out per agent, about 20 kernels a layer)", "ours: batched_ddpg.h"},
-      {"test_actor", &Config::test_actor, "what the noise-free tests act through: exported (each run's TorchScript policy, as ddpg eval runs it), batched (the group's actor, all due runs' test steps at once) or auto (batched on CUDA, else exported)", "ours: trainer.cpp"},
+      {"test_actor", &Config::test_actor, "what the noise-free tests act through: exported (each run's TorchScript policy, as ddpg eval runs it), batched (the group's actor, all due runs' test steps at once), background (as exported, but played on threads of their own while the group trains on; the final test as exported) or auto (batched on CUDA, else exported)", "ours: trainer.cpp"},
       {"test_episodes_at_once", &Config::test_episodes_at_once, "batched tests: how many of a run's test episodes play at once, each on a test env of its own (1: one after another); each episode starts from its own seed, so the episodes are the same either way", "ours: batched_tests.cpp"},
       {"regroup_tail", &Config::regroup_tail, "a batched group whose runs are half done goes on as a group of the unfinished ones (each run's bytes as before on the CPU; on CUDA the smaller batch may round differently)", "ours: agents.h"},
       {"episodes", &Config::episodes, "training episodes after the warm-up (the budget unless total_timesteps > 0)", "report main.py --episode 100 (figures: 300)"},
@@ -349,8 +349,8 @@ void validate(const Config& c, const std::string& source) {
   if (c.threads < 1) fail("threads", "must be >= 1");
   if (c.engine != "auto" && c.engine != "reference") fail("engine", "must be auto or reference, not '" + c.engine + "'");
   if (c.test_episodes_at_once < 1) fail("test_episodes_at_once", "must be >= 1");
-  if (c.test_actor != "auto" && c.test_actor != "exported" && c.test_actor != "batched")
-    fail("test_actor", "must be auto, exported or batched, not '" + c.test_actor + "'");
+  if (c.test_actor != "auto" && c.test_actor != "exported" && c.test_actor != "batched" && c.test_actor != "background")
+    fail("test_actor", "must be auto, exported, batched or background, not '" + c.test_actor + "'");
   if (c.total_timesteps < 0) fail("total_timesteps", "must be >= 0 (0: the budget is episodes)");
   if (c.total_timesteps == 0 && c.episodes < 1) fail("episodes", "must be >= 1 (or set total_timesteps)");
   if (c.episodes < 0) fail("episodes", "must be >= 0");

@@ -123,6 +123,7 @@ TrainResult Run::stopped_result(int signal) const {
 }
 
 TrainResult Run::finish(Agents& agents, const std::string& device) {
+  settle_test(/*wait=*/true);
   TrainResult result;
   result.run_dir = files_.dir();
   result.total_steps = p_.total_steps;
@@ -201,15 +202,47 @@ void Run::run_test(const TrainObserver& observer) {
   test_policy_.reset();
 }
 
+// The same episodes as run_test's, played by a job: the Test is made here (it begins its first episode
+// on the test env), then only the job touches it, the policy and the test env until settle_test().
+void Run::start_background_test(Agents& agents, BackgroundJobs& jobs) {
+  static const TrainObserver kNoWatch;  // a watched test runs in the loop (`ddpg train --watch`)
+  export_test_policy(agents);
+  auto b = std::make_unique<BackgroundTest>();
+  b->after_episode = ending_->after_episode;
+  b->total_steps = p_.total_steps;
+  if (config_.keep_best) b->agent = agents.copy_of_agent(index_);
+  b->test = std::make_unique<Test>(*this, kNoWatch, 1, &b->results);
+  b->done = jobs.post([test = b->test.get()] {
+    while (!test->done()) test->step_exported();
+  });
+  background_ = std::move(b);
+  ending_->background = true;
+}
+
+void Run::settle_test(bool wait) {
+  if (!background_) return;
+  if (!wait && background_->done.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  const std::unique_ptr<BackgroundTest> b = std::move(background_);
+  b->done.get();  // the job's failure, if any, is the loop's
+  test_policy_.reset();
+  p_.final_returns.clear();
+  for (std::size_t i = 0; i < b->results.size(); ++i) {
+    files_.record_test_episode(b->after_episode, b->total_steps, static_cast<int>(i), b->results[i]);
+    p_.final_returns.push_back(b->results[i].total_reward);
+  }
+  keep_if_best(b->after_episode, b->total_steps, [&] { return b->agent; });
+}
+
 Env& Run::test_env(int lane) {
   if (lane == 0) return *test_env_;
   while (static_cast<int>(lane_envs_.size()) < lane) lane_envs_.push_back(make_env(config_.env));
   return *lane_envs_[static_cast<std::size_t>(lane - 1)];
 }
 
-Run::Test::Test(Run& run, const TrainObserver& observer, int lanes)
+Run::Test::Test(Run& run, const TrainObserver& observer, int lanes, std::vector<EpisodeResult>* into)
     : run_(run),
       observer_(observer),
+      into_(into),
       episodes_(run.budget_spent() ? run.final_test_episodes() : run.config_.test_episodes) {
   const auto n = static_cast<std::size_t>(std::max(1, std::min(lanes, episodes_)));
   watch_.resize(n);
@@ -218,7 +251,7 @@ Run::Test::Test(Run& run, const TrainObserver& observer, int lanes)
   mu_.assign(n, std::vector<float>(run.actions_.size()));
   a_.assign(n, std::vector<float>(run.actions_.size()));
   ended_.resize(static_cast<std::size_t>(std::max(0, episodes_)));
-  run_.p_.final_returns.clear();
+  if (!into_) run_.p_.final_returns.clear();
   for (int lane = 0; lane < static_cast<int>(n); ++lane) begin(lane);
 }
 
@@ -257,8 +290,12 @@ void Run::Test::settle() {
   }
   for (; recorded_ < episodes_ && ended_[static_cast<std::size_t>(recorded_)]; ++recorded_) {
     const EpisodeResult& e = *ended_[static_cast<std::size_t>(recorded_)];
-    run_.files_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, recorded_, e);
-    run_.p_.final_returns.push_back(e.total_reward);
+    if (into_) {
+      into_->push_back(e);
+    } else {
+      run_.files_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, recorded_, e);
+      run_.p_.final_returns.push_back(e.total_reward);
+    }
     ended_[static_cast<std::size_t>(recorded_)].reset();
   }
 }
@@ -268,21 +305,22 @@ void Run::end_pending(Agents& agents, const TrainObserver& observer) {
   if (!ending_) return;
   const Ending e = *ending_;
   ending_.reset();
-  if (e.test) keep_if_best(e.after_episode, agents);
-  if (e.checkpoint) save_checkpoint(agents);
+  if (e.test && !e.background) keep_if_best(e.after_episode, p_.total_steps, [&] { return agents.copy_of_agent(index_); });
+  if (e.checkpoint) save_checkpoint(agents);  // after this step's test, if it plays on
   if (e.record && observer.on_episode) observer.on_episode(index_, *e.record);
 }
 
 // keep_best: this policy is kept when its test mean beats every earlier one (the first always does).
-void Run::keep_if_best(int after_episode, Agents& agents) {
+void Run::keep_if_best(int after_episode, std::int64_t total_steps,
+                       const std::function<std::shared_ptr<const AgentState>()>& tested) {
   if (!config_.keep_best || p_.final_returns.empty()) return;
   const double mean = summarize(p_.final_returns).mean;
   if (p_.best_after_episode >= 0 && !(mean > p_.best_test_mean)) return;
   p_.best_test_mean = mean;
   p_.best_after_episode = after_episode;
-  p_.best_total_steps = p_.total_steps;
-  auto agent = agents.copy_of_agent(index_);
-  auto metadata = policy_metadata(config_, env_->spec(), p_.total_steps, after_episode + 1, mean);
+  p_.best_total_steps = total_steps;
+  auto agent = tested();
+  auto metadata = policy_metadata(config_, env_->spec(), total_steps, after_episode + 1, mean);
   write([this, agent, metadata] { files_.save_best(*agent, actions_, metadata); });
 }
 

@@ -11,7 +11,10 @@
 #include <string>
 #include <vector>
 
+#include <future>
+
 #include "agents.h"
+#include "background_jobs.h"
 #include "ddpg/base/config.h"
 #include "files_writer.h"
 #include "replay_checkpoint.h"
@@ -86,13 +89,22 @@ class Run {
   void export_test_policy(Agents& agents);
   // The due test through the exported policy.
   void run_test(const TrainObserver& observer);
+  // test_actor = background: the due test through the exported policy as a job on `jobs` while the loop
+  // goes on (the policy and the test env are the job's until it is settled); not the budget's final test.
+  bool final_test_due() const { return test_due() && budget_spent(); }
+  void start_background_test(Agents& agents, BackgroundJobs& jobs);
+  // Records a background test that has ended, as run_test records at once: its eval rows (at the step
+  // it was due), the final returns, keep_best's policy as it was tested. `wait`: waits for it first.
+  // The loop settles a run's test before that run's next test and before its checkpoint or final files.
+  void settle_test(bool wait);
   // The due test step by step: run_test's loop (one episode at a time, on the run's test env), and the
   // batched tests' (batched_tests.h), which step many runs' tests side by side, `lanes` episodes of each
   // at once, each lane on a test env of its own. Every test episode starts from its own seed (the same
   // starts every time), so it plays the same on any lane; the episodes are recorded in their order.
   class Test {
    public:
-    Test(Run& run, const TrainObserver& observer, int lanes = 1);
+    // `into`: the ended episodes go there (a background test) instead of into the run's records.
+    Test(Run& run, const TrainObserver& observer, int lanes = 1, std::vector<EpisodeResult>* into = nullptr);
     bool done() const { return std::none_of(episode_.begin(), episode_.end(), [](const auto& e) { return e.has_value(); }); }
     int lanes() const { return static_cast<int>(episode_.size()); }
     bool playing(int lane) const { return episode_[static_cast<std::size_t>(lane)].has_value(); }
@@ -110,6 +122,7 @@ class Run {
 
     Run& run_;
     const TrainObserver& observer_;
+    std::vector<EpisodeResult>* into_;
     int episodes_, begun_ = 0, recorded_ = 0;
     std::vector<RolloutOptions> watch_;          // by lane (an Episode keeps a reference to its own)
     std::vector<std::optional<Episode>> episode_;  // by lane
@@ -135,7 +148,9 @@ class Run {
   void keep_for_probe(const StepResult& r);
   void end_of_steps();
   int final_test_episodes() const;
-  void keep_if_best(int after_episode, Agents& agents);
+  // keep_best, after a test due after `after_episode` at `total_steps`; `agent()`: the tested agent.
+  void keep_if_best(int after_episode, std::int64_t total_steps,
+                    const std::function<std::shared_ptr<const AgentState>()>& agent);
   // Every part of the run's checkpoint; the replay memory's as `replay` says (saving) or from the
   // checkpoint's segments (loading, replay null).
   std::vector<CheckpointPart> checkpoint_parts(Agents& agents, const ReplayCheckpoint::Snapshot* replay);
@@ -164,8 +179,19 @@ class Run {
     std::optional<EpisodeRecord> record;
     int after_episode;
     bool test, checkpoint;
+    bool background = false;  // its test runs as a job (start_background_test)
   };
   std::optional<Ending> ending_;
+  // A test playing as a background job, and what settle_test() records when it has ended.
+  struct BackgroundTest {
+    int after_episode;
+    std::int64_t total_steps;
+    std::shared_ptr<const AgentState> agent;  // keep_best's copy of the tested agent
+    std::vector<EpisodeResult> results;
+    std::unique_ptr<Test> test;
+    std::future<void> done;
+  };
+  std::unique_ptr<BackgroundTest> background_;
   std::optional<Policy> test_policy_;
   FilesWriter* writer_ = nullptr;
   std::unique_ptr<ReplayCheckpoint> replay_checkpoint_;  // made with the first checkpoint saved or loaded

@@ -34,6 +34,7 @@ ReplayCheckpoint& Run::replay_checkpoint(Agents& agents) {
 // A snapshot of everything now (the agent copied out, the replay memory's new transitions copied), written
 // by the writer: the new replay segment, then the checkpoint and its manifest.
 void Run::save_checkpoint(Agents& agents) {
+  settle_test(/*wait=*/true);  // a checkpoint holds no test still playing: a resume replays from it
   ReplayCheckpoint& replay = replay_checkpoint(agents);
   auto snapshot = std::make_shared<ReplayCheckpoint::Snapshot>(replay.snapshot());
   std::shared_ptr<torch::serialize::OutputArchive> archive = checkpoint_archive(checkpoint_parts(agents, snapshot.get()));

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "ddpg/base/errors.h"
+#include "background_jobs.h"
 #include "batched_tests.h"
 #include "ddpg/train/build_info.h"
 #include "loop.h"
@@ -17,17 +18,34 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// test_actor: what a group's noise-free tests act through (README's key table).
+enum class TestActor { exported, batched, background };
+
+TestActor test_actor_of(const Config& c, const std::string& device) {
+  if (c.test_actor == "background") return TestActor::background;
+  return tests_act_batched(c, device) ? TestActor::batched : TestActor::exported;
+}
+
 // The due tests of a group's runs: the agents do not change meanwhile, and each test touches only its
-// own run. Through the group's actor, all together (`batched`), or through each run's exported policy,
-// side by side on the group's workers (a watched test, `ddpg train --watch`, runs alone).
+// own run. Through the group's actor, all together (batched), through each run's exported policy, side
+// by side on the group's workers (exported), or so as jobs beside the loop (background: the budget's
+// final tests, which the run's end waits for, play at once as exported). A watched test (`ddpg train
+// --watch`) runs alone. A run's test before is settled first: one test of a run at a time, in order.
 void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<int>& active, Agents& agents,
-                   const TrainObserver& observer, WorkerPool& pool, bool batched) {
+                   const TrainObserver& observer, WorkerPool& pool, TestActor how, BackgroundJobs& jobs) {
   std::vector<Run*> due;
   std::vector<int> due_runs;
-  for (int k : active)
-    if (Run& run = *runs[static_cast<std::size_t>(k)]; run.test_due()) due.push_back(&run), due_runs.push_back(k);
+  for (int k : active) {
+    Run& run = *runs[static_cast<std::size_t>(k)];
+    if (!run.test_due()) continue;
+    run.settle_test(/*wait=*/true);
+    if (how == TestActor::background && !observer.watch_test_episode && !run.final_test_due())
+      run.start_background_test(agents, jobs);
+    else
+      due.push_back(&run), due_runs.push_back(k);
+  }
   if (due.empty()) return;
-  if (batched && !observer.watch_test_episode) return run_tests_together(due, agents, observer, pool);
+  if (how == TestActor::batched && !observer.watch_test_episode) return run_tests_together(due, agents, observer, pool);
   for (Run* run : due) run->export_test_policy(agents);
   if (observer.watch_test_episode) {
     for (Run* run : due) run->run_test(observer);
@@ -46,6 +64,14 @@ int group_workers(const Config& c, const torch::Device& device, std::size_t runs
   return std::max(1, std::min(cores, static_cast<int>(runs)));
 }
 
+// test_actor = background: threads for the tests beside the workers, the host's cores the workers
+// leave (on the CPU, one), no more than the runs and at least one.
+int background_threads(const torch::Device& device, std::size_t runs, int workers, int host_cores) {
+  const int all = host_cores > 0 ? host_cores : static_cast<int>(std::thread::hardware_concurrency());
+  if (device.is_cpu()) return 1;
+  return std::max(1, std::min(all - workers, static_cast<int>(runs)));
+}
+
 // Algorithm 1 for every run of a group at once: each step, the runs act (their agents' mu together),
 // step their own envs (side by side, each on its own worker), store, and the agents that are past their
 // warm-up update together. Runs marked `done` (finished with their final files) are left alone.
@@ -60,8 +86,11 @@ class GroupLoop {
         workers_(runs.empty() ? 1
                               : group_workers(runs.front()->config(), torch::Device(device), runs.size(),
                                               options.host_cores)),
-        batched_tests_(!runs.empty() && tests_act_batched(runs.front()->config(), device)),
+        test_actor_(runs.empty() ? TestActor::exported : test_actor_of(runs.front()->config(), device)),
         pool_(workers_),
+        tests_(test_actor_ != TestActor::background
+                   ? 0
+                   : background_threads(torch::Device(device), runs.size(), workers_, options.host_cores)),
         results_(runs.size()),
         stepped_(runs.size()) {}
 
@@ -85,9 +114,10 @@ class GroupLoop {
   const std::string device_;
   const TrainOptions& options_;
   const int workers_;
-  const bool batched_tests_;  // test_actor: through the group's actor
+  const TestActor test_actor_;
   WorkerPool pool_;
-  FilesWriter writer_;  // the runs' checkpoints, best and final files, off the loop's path
+  FilesWriter writer_;   // the runs' checkpoints, best and final files, off the loop's path
+  BackgroundJobs tests_;  // test_actor = background: the tests playing beside the loop (joined first)
   std::vector<TrainResult> results_;
   std::vector<StepResult> stepped_;
   std::vector<int> active_, acting_, updating_;
@@ -207,7 +237,8 @@ std::vector<TrainResult> GroupLoop::run(const std::vector<bool>& done) {
     end_steps();
     time(&LoopTimes::bookkeeping, t);
     // Test mu without noise where an episode's end asks for it, the runs' tests side by side
-    run_due_tests(runs_, active_, agents_, options_.observer, pool_, batched_tests_);
+    run_due_tests(runs_, active_, agents_, options_.observer, pool_, test_actor_, tests_);
+    for (int k : active_) run_of(k).settle_test(/*wait=*/false);  // the background tests that have ended
     time(&LoopTimes::tests, t);
     end_episodes();
     regroup_tail();
