@@ -3,6 +3,7 @@ directories that every other command reads, a seed's results independent of its 
 finish early, and a group killed at any moment resuming to the same bytes."""
 import csv
 import filecmp
+import json
 import shutil
 import os
 import random
@@ -267,7 +268,54 @@ class Group(unittest.TestCase):
         r = harness.ddpg("train", *SHORT, "--set", 'test_actor="group"', "--out", harness.tmp("tests-bad"))
         self.assertEqual(r.returncode, 2, r.stderr)
         self.assertIn("test_actor", r.stderr)
-        self.assertIn("must be auto, exported or batched", r.stderr)
+        self.assertIn("must be auto, exported, batched or background", r.stderr)
+
+    def test_background_tests_are_the_exported_tests_played_beside_training(self):
+        # test_actor = background: each due test plays as a job beside the loop, through a CPU copy of the
+        # agent as it was when due (its actor through the CPU engine's layers), and is recorded when it
+        # has ended. Training is untouched (episodes.csv, agent.pt), each test is the exported policy's up
+        # to the two implementations' rounding (1e-6 relative), keep_best keeps the policy of the same
+        # test, and the budget's final test is the exported policy's own, bit for bit.
+        run = ["--seeds", "1-2", "--set", "episodes=5", "--set", "test_every=1", "--set", "checkpoint_every=2",
+               "--set", "keep_best=true"]
+        outs = {}
+        for actor in ["background", "exported"]:
+            outs[actor] = harness.tmp(f"tests-{actor}-group")
+            harness.ddpg("train", *run, "--set", "test_episodes=10", "--set", f'test_actor="{actor}"', "--out",
+                         outs[actor], check=True)
+        for seed in (1, 2):
+            a, b = os.path.join(outs["background"], f"seed{seed}"), os.path.join(outs["exported"], f"seed{seed}")
+            self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                             rows_without_wall(os.path.join(b, "episodes.csv")))
+            self.assertTrue(filecmp.cmp(os.path.join(a, "agent.pt"), os.path.join(b, "agent.pt"), shallow=False))
+            got, want = csv_rows(os.path.join(a, "eval.csv")), csv_rows(os.path.join(b, "eval.csv"))
+            self.assertEqual(len(want), 5 * 10)
+            same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"), 1e-6)
+            self.assertEqual([g["return"] for g in got[-10:]], [w["return"] for w in want[-10:]])
+            with open(os.path.join(a, "summary.json")) as f, open(os.path.join(b, "summary.json")) as g:
+                sa, sb = json.load(f), json.load(g)
+            self.assertEqual(sa["best_after_episode"], sb["best_after_episode"])
+            self.assertAlmostEqual(sa["best_test_mean"], sb["best_test_mean"], delta=1e-6 * abs(sb["best_test_mean"]))
+        # Stopped (SIGTERM: every run checkpoints, each once its playing test has ended and is recorded)
+        # or killed while its tests play, the group resumes to the bytes of the group never stopped. 400
+        # test episodes (80,000 env steps) take about half as long as a training episode here, and the
+        # signal comes a tenth of the way into the episode whose start began a test.
+        long = [*run, "--set", "test_episodes=400", "--set", 'test_actor="background"']
+        whole = harness.tmp("tests-background-whole")
+        harness.ddpg("train", *long, "--out", whole, check=True)
+        for sig, code in [(signal.SIGTERM, 143), (signal.SIGKILL, -signal.SIGKILL)]:
+            out = harness.tmp(f"tests-background-{sig}")
+            proc = subprocess.Popen([harness.ARGS.ddpg, "train", *long, "--out", out],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            harness.interrupt_mid_episode(proc, os.path.join(out, "seed2", "episodes.csv"), 4, 0.1, sig)
+            self.assertEqual(proc.returncode, code, f"the group did not stop on signal {sig} part-way")
+            harness.ddpg("train", "--resume", out, check=True)
+            for seed in (1, 2):
+                a, b = os.path.join(out, f"seed{seed}"), os.path.join(whole, f"seed{seed}")
+                self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
+                                 rows_without_wall(os.path.join(b, "episodes.csv")))
+                for name in ["eval.csv", "agent.pt", "actor.pt", "actor_best.pt"]:
+                    self.assertTrue(filecmp.cmp(os.path.join(a, name), os.path.join(b, name), shallow=False), name)
 
     def test_batched_tests_play_a_runs_episodes_side_by_side_in_order(self):
         # test_actor = batched plays up to 16 of a run's test episodes at once, each on a test env of its

@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "ddpg/agent/cpu_engine.h"
 #include "ddpg/base/errors.h"
 #include "ddpg/base/seeding.h"
 #include "ddpg/base/statistics.h"
@@ -202,19 +203,32 @@ void Run::run_test(const TrainObserver& observer) {
   test_policy_.reset();
 }
 
-// The same episodes as run_test's, played by a job: the Test is made here (it begins its first episode
-// on the test env), then only the job touches it, the policy and the test env until settle_test().
+// The same episodes as run_test's, played by a job, through a CPU copy of the agent as it is now: its
+// actor computed by the CPU engine's layers (the exported policy's ops up to float rounding, at a
+// fraction of a TorchScript call's cost a step), or, in a build without the engine, the exported
+// policy. The Test is made here (it begins its first episode on the test env); then only the job
+// touches it, the copy and the test env until settle_test().
 void Run::start_background_test(Agents& agents, BackgroundJobs& jobs) {
   static const TrainObserver kNoWatch;  // a watched test runs in the loop (`ddpg train --watch`)
-  export_test_policy(agents);
   auto b = std::make_unique<BackgroundTest>();
   b->after_episode = ending_->after_episode;
   b->total_steps = p_.total_steps;
-  if (config_.keep_best) b->agent = agents.copy_of_agent(index_);
+  b->agent = agents.copy_of_agent(index_);
   b->test = std::make_unique<Test>(*this, kNoWatch, 1, &b->results);
-  b->done = jobs.post([test = b->test.get()] {
-    while (!test->done()) test->step_exported();
-  });
+  if (CpuEngine::declines(b->agent->actor()->spec, b->agent->critic()->spec, torch::kCPU).empty()) {
+    b->done = jobs.post([test = b->test.get(), actor = std::make_shared<cpu::Mlp>(*b->agent->actor(), false)] {
+      while (!test->done()) {
+        actor->forward_one(test->observation(0), test->mu(0));
+        test->step_with_mu(0);
+        test->settle();
+      }
+    });
+  } else {
+    export_test_policy(agents);
+    b->done = jobs.post([test = b->test.get()] {
+      while (!test->done()) test->step_exported();
+    });
+  }
   background_ = std::move(b);
   ending_->background = true;
 }

@@ -89,8 +89,9 @@ class Run {
   void export_test_policy(Agents& agents);
   // The due test through the exported policy.
   void run_test(const TrainObserver& observer);
-  // test_actor = background: the due test through the exported policy as a job on `jobs` while the loop
-  // goes on (the policy and the test env are the job's until it is settled); not the budget's final test.
+  // test_actor = background: the due test as a job on `jobs` while the loop goes on, through a copy of
+  // the agent as it is now (the copy and the test env are the job's until it is settled); not the
+  // budget's final test.
   bool final_test_due() const { return test_due() && budget_spent(); }
   void start_background_test(Agents& agents, BackgroundJobs& jobs);
   // Records a background test that has ended, as run_test records at once: its eval rows (at the step
@@ -186,7 +187,7 @@ class Run {
   struct BackgroundTest {
     int after_episode;
     std::int64_t total_steps;
-    std::shared_ptr<const AgentState> agent;  // keep_best's copy of the tested agent
+    std::shared_ptr<const AgentState> agent;  // the tested agent, copied (keep_best's too)
     std::vector<EpisodeResult> results;
     std::unique_ptr<Test> test;
     std::future<void> done;
