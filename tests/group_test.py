@@ -277,8 +277,8 @@ class Group(unittest.TestCase):
         # test_actor = background: each due test plays as a job beside the loop, through a CPU copy of the
         # agent as it was when due (its actor through the CPU engine's layers), and is recorded when it
         # has ended. Training is untouched (episodes.csv, agent.pt), each test is the exported policy's up
-        # to the two implementations' rounding (1e-6 relative), keep_best keeps the policy of the same
-        # test, and the budget's final test is the exported policy's own, bit for bit.
+        # to the two implementations' rounding (1e-6 relative, the budget's final test too), and keep_best
+        # keeps the policy of the same test.
         run = ["--seeds", "1-2", "--set", "episodes=5", "--set", "test_every=1", "--set", "checkpoint_every=2",
                "--set", "keep_best=true"]
         outs = {}
@@ -291,10 +291,8 @@ class Group(unittest.TestCase):
             self.assertEqual(rows_without_wall(os.path.join(a, "episodes.csv")),
                              rows_without_wall(os.path.join(b, "episodes.csv")))
             self.assertTrue(filecmp.cmp(os.path.join(a, "agent.pt"), os.path.join(b, "agent.pt"), shallow=False))
-            got, want = csv_rows(os.path.join(a, "eval.csv")), csv_rows(os.path.join(b, "eval.csv"))
-            self.assertEqual(len(want), 5 * 10)
+            self.assertEqual(len(csv_rows(os.path.join(b, "eval.csv"))), 5 * 10)
             same_tests(self, os.path.join(a, "eval.csv"), os.path.join(b, "eval.csv"), 1e-6)
-            self.assertEqual([g["return"] for g in got[-10:]], [w["return"] for w in want[-10:]])
             with open(os.path.join(a, "summary.json")) as f, open(os.path.join(b, "summary.json")) as g:
                 sa, sb = json.load(f), json.load(g)
             self.assertEqual(sa["best_after_episode"], sb["best_after_episode"])

@@ -90,9 +90,7 @@ class Run {
   // The due test through the exported policy.
   void run_test(const TrainObserver& observer);
   // test_actor = background: the due test as a job on `jobs` while the loop goes on, through a copy of
-  // the agent as it is now (the copy and the test env are the job's until it is settled); not the
-  // budget's final test.
-  bool final_test_due() const { return test_due() && budget_spent(); }
+  // the agent as it is now (the copy and the test env are the job's until it is settled).
   void start_background_test(Agents& agents, BackgroundJobs& jobs);
   // Records a background test that has ended, as run_test records at once: its eval rows (at the step
   // it was due), the final returns, keep_best's policy as it was tested. `wait`: waits for it first.

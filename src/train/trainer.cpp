@@ -28,9 +28,9 @@ TestActor test_actor_of(const Config& c, const std::string& device) {
 
 // The due tests of a group's runs: the agents do not change meanwhile, and each test touches only its
 // own run. Through the group's actor, all together (batched), through each run's exported policy, side
-// by side on the group's workers (exported), or so as jobs beside the loop (background: the budget's
-// final tests, which the run's end waits for, play at once as exported). A watched test (`ddpg train
-// --watch`) runs alone. A run's test before is settled first: one test of a run at a time, in order.
+// by side on the group's workers (exported), or as jobs beside the loop (background; a run's end waits
+// for its final test). A watched test (`ddpg train --watch`) runs alone, at once. A run's test before
+// is settled first: one test of a run at a time, in order.
 void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<int>& active, Agents& agents,
                    const TrainObserver& observer, WorkerPool& pool, TestActor how, BackgroundJobs& jobs) {
   std::vector<Run*> due;
@@ -39,7 +39,7 @@ void run_due_tests(std::vector<std::unique_ptr<Run>>& runs, const std::vector<in
     Run& run = *runs[static_cast<std::size_t>(k)];
     if (!run.test_due()) continue;
     run.settle_test(/*wait=*/true);
-    if (how == TestActor::background && !observer.watch_test_episode && !run.final_test_due())
+    if (how == TestActor::background && !observer.watch_test_episode)
       run.start_background_test(agents, jobs);
     else
       due.push_back(&run), due_runs.push_back(k);
