@@ -1,8 +1,8 @@
 #pragma once
 // Jobs that run beside the training loop on threads of their own, in any order, each handing back a
-// future: test_actor = background's noise-free tests, each through its own copy of a run's exported
-// policy, so that a group's step does not wait for its tests (the loop settles each one before
-// anything reads its results: the run's next test, its checkpoint, its final files).
+// future: test_actor = background's noise-free tests, each through its own CPU copy of a run's agent
+// (Run::start_background_test), so that a group's step does not wait for its tests (the loop settles
+// each one before anything reads its results: the run's next test, its checkpoint, its final files).
 #include <condition_variable>
 #include <deque>
 #include <functional>

@@ -6,12 +6,11 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <future>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <future>
 
 #include "agents.h"
 #include "background_jobs.h"

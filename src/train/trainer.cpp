@@ -67,8 +67,8 @@ int group_workers(const Config& c, const torch::Device& device, std::size_t runs
 // test_actor = background: threads for the tests beside the workers, the host's cores the workers
 // leave (on the CPU, one), no more than the runs and at least one.
 int background_threads(const torch::Device& device, std::size_t runs, int workers, int host_cores) {
-  const int all = host_cores > 0 ? host_cores : static_cast<int>(std::thread::hardware_concurrency());
   if (device.is_cpu()) return 1;
+  const int all = host_cores > 0 ? host_cores : static_cast<int>(std::thread::hardware_concurrency());
   return std::max(1, std::min(all - workers, static_cast<int>(runs)));
 }
 
