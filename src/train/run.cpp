@@ -233,6 +233,12 @@ void Run::start_background_test(Agents& agents, BackgroundJobs& jobs) {
   ending_->background = true;
 }
 
+// A test episode ended: its eval row (at the step its test was due) and its place in the final returns.
+void Run::record_test_episode(int after_episode, std::int64_t total_steps, int i, const EpisodeResult& e) {
+  files_.record_test_episode(after_episode, total_steps, i, e);
+  p_.final_returns.push_back(e.total_reward);
+}
+
 void Run::settle_test(bool wait) {
   if (!background_) return;
   if (!wait && background_->done.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
@@ -240,10 +246,8 @@ void Run::settle_test(bool wait) {
   b->done.get();  // the job's failure, if any, is the loop's
   test_policy_.reset();
   p_.final_returns.clear();
-  for (std::size_t i = 0; i < b->results.size(); ++i) {
-    files_.record_test_episode(b->after_episode, b->total_steps, static_cast<int>(i), b->results[i]);
-    p_.final_returns.push_back(b->results[i].total_reward);
-  }
+  for (std::size_t i = 0; i < b->results.size(); ++i)
+    record_test_episode(b->after_episode, b->total_steps, static_cast<int>(i), b->results[i]);
   keep_if_best(b->after_episode, b->total_steps, [&] { return b->agent; });
 }
 
@@ -304,12 +308,10 @@ void Run::Test::settle() {
   }
   for (; recorded_ < episodes_ && ended_[static_cast<std::size_t>(recorded_)]; ++recorded_) {
     const EpisodeResult& e = *ended_[static_cast<std::size_t>(recorded_)];
-    if (into_) {
+    if (into_)
       into_->push_back(e);
-    } else {
-      run_.files_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, recorded_, e);
-      run_.p_.final_returns.push_back(e.total_reward);
-    }
+    else
+      run_.record_test_episode(run_.ending_->after_episode, run_.p_.total_steps, recorded_, e);
     ended_[static_cast<std::size_t>(recorded_)].reset();
   }
 }

@@ -144,6 +144,7 @@ class Run {
  private:
   void end_episode(Agents& agents);
   void keep_for_probe(const StepResult& r);
+  void record_test_episode(int after_episode, std::int64_t total_steps, int i, const EpisodeResult& e);
   void end_of_steps();
   int final_test_episodes() const;
   // keep_best, after a test due after `after_episode` at `total_steps`; `agent()`: the tested agent.
