@@ -61,8 +61,11 @@ foreach(script cli_test env_parity_test train_test policy_python_test resume_tes
             --ddpg $<TARGET_FILE:ddpg_cli> --tmp ${CMAKE_BINARY_DIR}/test-tmp/${script}
             --source ${PROJECT_SOURCE_DIR} --tests-binary $<TARGET_FILE:ddpg_tests>)
 endforeach()
-set_tests_properties(train_test policy_python_test resume_test study_test disk_full_test group_test slurm_test
+set_tests_properties(train_test policy_python_test resume_test study_test disk_full_test slurm_test
                      PROPERTIES TIMEOUT 600)
+# A hang guard, not a speed check: group_test took 229 s on the 2-core CI machine, 368 s alone on the GPU
+# machine's 16 cores and ran past 600 s there with a study training beside the suite (BENCHMARKS.md).
+set_tests_properties(group_test PROPERTIES TIMEOUT 1200)
 # The end-to-end tests take minutes each: started first, they no longer set the suite's wall at the end of a
 # parallel run (on the H100 host, ctest -j 12 started study_test at about 215 s of 455).
 set_tests_properties(cli_test study_test group_test resume_test train_test env_parity_test disk_full_test
