@@ -29,6 +29,7 @@
 #          TASKS="HalfCheetah-v4 Pusher-v4": the study's grid cut to those envs (its name kept inside, so the
 #          records join the study's; the directory is named for the cut, e.g. mujoco_HalfCheetah_Pusher);
 #          GRID="batch_norm = [false]": another grid key's line replaced the same way (';' between several)
+#          (the top-level seeds line too: GRID="batch_norm = [true]; seeds = [1, 2, 3, 4, 5]", an arm in two leases)
 # batch_norm: the CUDA tests (the graphed and eager update, and an agent against the CPU reference, each with
 #          the paper's batch norm too) and where a paper-preset group step's time goes (HalfCheetah, K = 1, 10)
 # tests_batched: 10-seed groups (report Pendulum, cleanrl Hopper) trained with test_actor = exported and
